@@ -1,0 +1,90 @@
+"""The run context handed to every job: resolved scene, output folder, results store, checkpoints, progress.
+
+Jobs never open files of their own in OUT except through this object, so that every run has the same layout::
+
+    OUT/results.h5            single source of truth (atomic writes)
+    OUT/scene.resolved.json   the resolved scene
+    OUT/checkpoint.h5         last good state of a long run (atomic), removed when the run completes
+    OUT/<name>.xdmf + .h5     ParaView time series
+    OUT/report/index.html     report rebuilt from results.h5 alone
+"""
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Iterator
+
+from .results import ResultsStore, load_flat, save_flat
+
+log = logging.getLogger(__name__)
+
+__all__ = ["RunContext"]
+
+
+@dataclass
+class RunContext:
+    scene: dict
+    out: Path
+    results: ResultsStore
+    resume: bool = False
+    show_progress: bool = True
+    scheduler: str | None = None  # a Dask scheduler address for ensembles; None = local process pool
+    _last_checkpoint: float = field(default=0.0, repr=False)
+
+    @property
+    def seed(self) -> int:
+        return int(self.scene["run"]["seed"])
+
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.out / "checkpoint.h5"
+
+    # -- checkpoints -------------------------------------------------------------------------------------------
+    def checkpoint_save(self, state: dict, force: bool = True) -> bool:
+        """Atomically save ``state`` (nested dict of arrays/scalars).  With ``force=False`` only when
+        ``[run] checkpoint_every_s`` has passed since the last one.  Returns whether it wrote."""
+        now = time.monotonic()
+        if not force and now - self._last_checkpoint < float(self.scene["run"].get("checkpoint_every_s", 60.0)):
+            return False
+        save_flat(self.checkpoint_path, state)
+        self._last_checkpoint = now
+        log.debug("checkpoint written to %s", self.checkpoint_path)
+        return True
+
+    def checkpoint_load(self) -> dict | None:
+        """The last checkpoint when this run resumes, else None."""
+        if self.resume and self.checkpoint_path.exists():
+            log.info("resuming from %s", self.checkpoint_path)
+            return load_flat(self.checkpoint_path)
+        return None
+
+    # -- progress ---------------------------------------------------------------------------------------------
+    def progress(self, iterable: Iterable | None = None, total: int | None = None, desc: str = "") -> Iterator:
+        """A progress bar on stderr (tqdm) when enabled and attached to a terminal or forced, else plain."""
+        if not self.show_progress:
+            return iter(iterable) if iterable is not None else iter(range(total or 0))
+        from tqdm.auto import tqdm
+
+        return iter(tqdm(iterable, total=total, desc=desc, file=sys.stderr, leave=False,
+                         disable=None if not os.environ.get("GRAIN2BIOT_PROGRESS") else False,
+                         mininterval=0.5))
+
+    # -- ParaView output --------------------------------------------------------------------------------------
+    @contextlib.contextmanager
+    def xdmf(self, name: str):
+        """A meshio TimeSeriesWriter for ``OUT/<name>.xdmf``.
+
+        meshio 5.3.5 writes the heavy-data ``.h5`` into the *current* folder, not beside the ``.xdmf``; we work in
+        OUT for the writer's lifetime so both land together and the relative reference inside the XDMF holds.
+        """
+        import meshio
+
+        self.out.mkdir(parents=True, exist_ok=True)
+        with contextlib.chdir(self.out):
+            with meshio.xdmf.TimeSeriesWriter(f"{name}.xdmf") as writer:
+                yield writer

@@ -1,0 +1,1 @@
+"""Job modules: one per kind of run (see ``workflows.registry``)."""
