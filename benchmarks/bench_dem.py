@@ -1,0 +1,153 @@
+"""DEM speed and memory benchmark (issue 3).
+
+Dense, jammed packings of disks (triangular lattice, radii r(1 +- 3 %), spacing 2r(1 - 0.5 %), periodic cell,
+local damping, random velocities so that contacts evolve), linear spring + Coulomb with tangential history and
+a Verlet skin.  For each size: particle-steps and contact-steps per CPU second (process_time) and per wall
+second, serial (1 thread, the fused serial loop) and parallel (numba prange, 1 and 2 threads), speed-up of
+2 threads over the serial run (wall time), bytes per grain (all arrays the simulation holds, contacts included).
+``--million``: a 1 M-disk packing that fits and steps (a few timed steps).  The cached second-run compile time
+is measured in a subprocess that imports grainscale, builds a small simulation and runs one step.
+
+Bars (issue 3 / BENCHMARKS.md): >= 13.5 M contact-steps per CPU second (5 x Yade's 2.7 M), speed-up >= 1.6 on
+two cores, <= 1 KB per grain, cached compile < 2 s.
+
+    python benchmarks/bench_dem.py --sizes 10000,100000 --steps 100 --threads 1,2 [--million]
+
+Prints a table and, as its last line, one JSON object with the figures.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+# Idle OpenMP threads sleep instead of spinning: on a shared (busy) machine spinning threads burn CPU that the
+# working threads need and wreck both the wall time and the per-CPU figures.  Must be set before numba's
+# OpenMP layer loads; override by setting it yourself.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+
+from grainscale.contacts import ContactModel  # noqa: E402
+from grainscale.integrate import LocalDamping  # noqa: E402
+from grainscale.packing import lattice_packing  # noqa: E402
+from grainscale.simulation import Simulation  # noqa: E402
+from grainscale.state import Grains, PeriodicCell  # noqa: E402
+
+
+def make_sim(n, parallel, seed=0):
+    pos, rad, W, H = lattice_packing(n, 1e-3, 0.03, seed=seed, compression=0.005)
+    g = Grains.create(pos, rad)
+    g.vel[:] = np.random.default_rng(seed).normal(0, 2e-3, g.vel.shape)
+    return Simulation(g, PeriodicCell.rectangle(W, H), ContactModel(kn=1e7, friction=0.5), gravity=None,
+                      damping=LocalDamping(0.1), parallel=parallel)
+
+
+def time_steps(sim, steps, repeats):
+    sim.step(5)                       # JIT warm (compiled on first use) and list built
+    walls, cpus, ncs = [], [], []
+    for _ in range(repeats):
+        w0, c0 = time.perf_counter(), time.process_time()
+        sim.step(steps)
+        walls.append(time.perf_counter() - w0)
+        cpus.append(time.process_time() - c0)
+        ncs.append(sim.n_contacts)
+    return statistics.median(walls), statistics.median(cpus), statistics.median(ncs)
+
+
+def compile_time():
+    code = ("import time; t=time.perf_counter(); import numpy as np; "
+            "from grainscale.packing import lattice_packing; from grainscale.state import Grains, PeriodicCell; "
+            "from grainscale.simulation import Simulation; from grainscale.contacts import ContactModel; "
+            "from grainscale.integrate import LocalDamping; "
+            "p,r,W,H=lattice_packing(100,1e-3,0.03,compression=0.005); "
+            "s=Simulation(Grains.create(p,r), PeriodicCell.rectangle(W,H), ContactModel(), gravity=None, "
+            "damping=LocalDamping(0.1)); s.step(2); print(time.perf_counter()-t, time.process_time())")
+    out = []
+    for _ in range(2):   # first run fills the cache if needed; the second is the cached figure
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+        out.append([float(x) for x in r.stdout.strip().splitlines()[-1].split()])
+    return out[-1]      # (wall s, CPU s) of the cached run
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="10000,100000", help="comma-separated numbers of grains")
+    ap.add_argument("--steps", type=int, default=100, help="steps per timed repeat")
+    ap.add_argument("--repeats", type=int, default=3, help="timed repeats (median)")
+    ap.add_argument("--threads", default="1,2", help="thread counts of the parallel runs")
+    ap.add_argument("--million", action="store_true", help="also build and step a 1 M-disk packing")
+    ap.add_argument("--no-compile", action="store_true", help="skip the cached-compile subprocess")
+    a = ap.parse_args(argv)
+    sizes = [int(s) for s in a.sizes.split(",") if s]
+    threads = [int(t) for t in a.threads.split(",") if t]
+    maxthr = numba.config.NUMBA_NUM_THREADS
+    rows, fig = [], {"sizes": {}}
+    for n in sizes:
+        res = {}
+        sim = make_sim(n, parallel=False)
+        w, c, nc = time_steps(sim, a.steps, a.repeats)
+        res["serial"] = dict(wall=w, cpu=c, contacts=nc)
+        bpg = sim.nbytes() / sim.grains.n
+        N = sim.grains.n
+        del sim
+        for t in threads:
+            if t > maxthr:
+                continue
+            numba.set_num_threads(t)
+            sim = make_sim(n, parallel=True)
+            w, c, nc = time_steps(sim, a.steps, a.repeats)
+            res[f"parallel{t}"] = dict(wall=w, cpu=c, contacts=nc)
+            bpg_par = sim.nbytes() / sim.grains.n
+            del sim
+        numba.set_num_threads(maxthr)
+        out = {}
+        for k, v in res.items():
+            st = a.steps
+            out[k] = {"ms_per_step_wall": 1e3 * v["wall"] / st,
+                      "particle_steps_per_cpu_s": N * st / v["cpu"],
+                      "contact_steps_per_cpu_s": v["contacts"] * st / v["cpu"],
+                      "contact_steps_per_wall_s": v["contacts"] * st / v["wall"],
+                      "contacts": v["contacts"]}
+            rows.append((N, k, out[k]))
+        best2 = max((out[k]["contact_steps_per_wall_s"] for k in out if k == "parallel2"), default=float("nan"))
+        out["speedup_2_threads"] = best2 / out["serial"]["contact_steps_per_wall_s"]
+        out["bytes_per_grain_serial"] = bpg
+        out["bytes_per_grain_parallel"] = bpg_par if threads else float("nan")
+        fig["sizes"][str(N)] = out
+    print(f"{'grains':>8} {'variant':>10} {'ms/step':>9} {'Mpart-st/cpu-s':>15} {'Mcont-st/cpu-s':>15} "
+          f"{'Mcont-st/wall-s':>16} {'contacts':>9}")
+    for N, k, o in rows:
+        print(f"{N:>8} {k:>10} {o['ms_per_step_wall']:>9.3f} {o['particle_steps_per_cpu_s'] / 1e6:>15.2f} "
+              f"{o['contact_steps_per_cpu_s'] / 1e6:>15.2f} {o['contact_steps_per_wall_s'] / 1e6:>16.2f} "
+              f"{o['contacts']:>9}")
+    for N, o in fig["sizes"].items():
+        print(f"{N:>8}: speed-up 2 threads / serial (wall) = {o['speedup_2_threads']:.2f}; bytes per grain "
+              f"serial {o['bytes_per_grain_serial']:.0f}, parallel {o['bytes_per_grain_parallel']:.0f}")
+    if a.million:
+        t0 = time.perf_counter()
+        sim = make_sim(1_000_000, parallel=False)
+        tb = time.perf_counter() - t0
+        w, c, nc = time_steps(sim, 5, 1)
+        fig["million"] = {"build_s": tb, "ms_per_step_wall": 1e3 * w / 5, "contacts": nc,
+                          "contact_steps_per_cpu_s": nc * 5 / c, "bytes_per_grain": sim.nbytes() / sim.grains.n,
+                          "mib_total": sim.nbytes() / 2 ** 20}
+        print(f"1M disks: built in {tb:.1f} s, {1e3 * w / 5:.1f} ms/step serial, {nc} contacts, "
+              f"{sim.nbytes() / 2 ** 20:.0f} MiB ({sim.nbytes() / sim.grains.n:.0f} B/grain)")
+        del sim
+    if not a.no_compile:
+        w, c = compile_time()
+        fig["cached_compile_s"] = w
+        fig["cached_compile_cpu_s"] = c
+        print(f"cached second-run import + build + step: {w:.2f} s wall, {c:.2f} s CPU")
+    fig["cpu_count_numba"] = maxthr
+    print(json.dumps(fig))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,411 @@
+"""Velocity-Verlet (kick-drift-kick) integration of disks, with PFC local damping or viscous damping.
+
+Per step (Allen & Tildesley 1987, velocity Verlet):
+    v <- v + (dt/2) (F + F_d)/m ;  x <- x + dt (v + L x) ;  F <- F(x, v) ;  v <- v + (dt/2) (F + F_d)/m
+and the same for (omega, theta) with the torque and the moment of inertia.  ``L`` is the velocity gradient of
+a deforming periodic cell (zero otherwise); ``v`` is then the fluctuating velocity.
+
+Damping (PFC manual, "local damping"): ``F_d,k = -a |F_k| sign(v_k)`` per component k, a ~ 0.7 for
+quasi-static work; it dissipates ``a |F_k| |v_k| dt``.  Viscous (mass-proportional) damping: ``F_d = -c m v``.
+
+The critical step of a linear spring-mass system is ``2 sqrt(m/k)``; with several contacts per grain the
+effective stiffness is a few k, hence the PFC choice ``dt = safety * sqrt(m_min / k_max)`` with safety
+0.1-0.2 (EQUATIONS.md).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+
+@dataclass
+class LocalDamping:
+    """PFC local damping, F_d = -a |F| sign(v), 0 <= a < 1."""
+    a: float = 0.7
+
+    def __post_init__(self):
+        if not (0 <= self.a < 1):
+            raise ValueError(f"LocalDamping a = {self.a}; expected 0 <= a < 1")
+
+
+@dataclass
+class ViscousDamping:
+    """Mass-proportional viscous damping F_d = -c m v, c in 1/s."""
+    c: float = 1.0
+
+    def __post_init__(self):
+        if not (self.c >= 0):
+            raise ValueError(f"ViscousDamping c = {self.c} 1/s; expected >= 0")
+
+
+@njit(cache=True, error_model="numpy")
+def reset_forces(force, torque, mass, gx, gy):
+    for i in range(mass.shape[0]):
+        force[i, 0] = mass[i] * gx
+        force[i, 1] = mass[i] * gy
+        torque[i] = 0.0
+
+
+@njit(cache=True, parallel=True)
+def reset_forces_parallel(force, torque, mass, gx, gy):
+    for i in prange(mass.shape[0]):
+        force[i, 0] = mass[i] * gx
+        force[i, 1] = mass[i] * gy
+        torque[i] = 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _kick1(i, vel, omega, force, torque, mass, inertia, hdt, a, c):
+    """Half kick of grain i; returns (dissipated energy, |v|^2 after)."""
+    diss = 0.0
+    for k in range(2):
+        f = force[i, k]
+        v = vel[i, k]
+        if a > 0.0:
+            fd = -a * abs(f) * (1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0))
+            f += fd
+            diss -= fd * v * hdt
+        if c > 0.0:
+            fd = -c * mass[i] * v
+            f += fd
+            diss -= fd * v * hdt
+        vel[i, k] = v + hdt * f / mass[i]
+    t = torque[i]
+    w = omega[i]
+    if a > 0.0:
+        td = -a * abs(t) * (1.0 if w > 0.0 else (-1.0 if w < 0.0 else 0.0))
+        t += td
+        diss -= td * w * hdt
+    if c > 0.0:
+        td = -c * inertia[i] * w
+        t += td
+        diss -= td * w * hdt
+    omega[i] = w + hdt * t / inertia[i]
+    return diss, vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
+
+
+@njit(cache=True, error_model="numpy")
+def kick(vel, omega, force, torque, mass, inertia, fixed, hdt, a, c, out):
+    """Half-step velocity update; out = [damping dissipation, max |v|^2, argmax]."""
+    diss = 0.0
+    vmax = 0.0
+    arg = -1
+    for i in range(mass.shape[0]):
+        if fixed[i]:
+            continue
+        d, v2 = _kick1(i, vel, omega, force, torque, mass, inertia, hdt, a, c)
+        diss += d
+        if v2 > vmax or v2 != v2:
+            vmax = v2
+            arg = i
+    out[0] = diss
+    out[1] = vmax
+    out[2] = arg
+
+
+@njit(cache=True, parallel=True)
+def kick_parallel(vel, omega, force, torque, mass, inertia, fixed, hdt, a, c, out, nchunk):
+    N = mass.shape[0]
+    chunk = (N + nchunk - 1) // nchunk
+    cst = np.zeros((nchunk, 3))
+    for ch in prange(nchunk):
+        diss = 0.0
+        vmax = 0.0
+        arg = -1
+        for i in range(ch * chunk, min(N, (ch + 1) * chunk)):
+            if fixed[i]:
+                continue
+            d, v2 = _kick1(i, vel, omega, force, torque, mass, inertia, hdt, a, c)
+            diss += d
+            if v2 > vmax or v2 != v2:
+                vmax = v2
+                arg = i
+        cst[ch, 0] = diss
+        cst[ch, 1] = vmax
+        cst[ch, 2] = arg
+    out[0] = 0.0
+    out[1] = 0.0
+    out[2] = -1
+    for ch in range(nchunk):
+        out[0] += cst[ch, 0]
+        if cst[ch, 1] > out[1] or cst[ch, 1] != cst[ch, 1]:
+            out[1] = cst[ch, 1]
+            out[2] = cst[ch, 2]
+
+
+@njit(cache=True, error_model="numpy")
+def drift(pos, vel, theta, omega, disp, dt, periodic, L):
+    """x += dt (v + L x); theta += dt omega; disp += dt v.  Returns max |disp|^2."""
+    m = 0.0
+    for i in range(pos.shape[0]):
+        vx = vel[i, 0]
+        vy = vel[i, 1]
+        dxv = vx * dt
+        dyv = vy * dt
+        if periodic:
+            x = pos[i, 0]
+            y = pos[i, 1]
+            pos[i, 0] = x + dxv + dt * (L[0, 0] * x + L[0, 1] * y)
+            pos[i, 1] = y + dyv + dt * (L[1, 0] * x + L[1, 1] * y)
+        else:
+            pos[i, 0] += dxv
+            pos[i, 1] += dyv
+        theta[i] += dt * omega[i]
+        disp[i, 0] += dxv
+        disp[i, 1] += dyv
+        d2 = disp[i, 0] * disp[i, 0] + disp[i, 1] * disp[i, 1]
+        if d2 > m or d2 != d2:
+            m = d2
+    return m
+
+
+@njit(cache=True, parallel=True)
+def drift_parallel(pos, vel, theta, omega, disp, dt, periodic, L, nchunk):
+    N = pos.shape[0]
+    chunk = (N + nchunk - 1) // nchunk
+    cm = np.zeros(nchunk)
+    for ch in prange(nchunk):
+        m = 0.0
+        for i in range(ch * chunk, min(N, (ch + 1) * chunk)):
+            vx = vel[i, 0]
+            vy = vel[i, 1]
+            dxv = vx * dt
+            dyv = vy * dt
+            if periodic:
+                x = pos[i, 0]
+                y = pos[i, 1]
+                pos[i, 0] = x + dxv + dt * (L[0, 0] * x + L[0, 1] * y)
+                pos[i, 1] = y + dyv + dt * (L[1, 0] * x + L[1, 1] * y)
+            else:
+                pos[i, 0] += dxv
+                pos[i, 1] += dyv
+            theta[i] += dt * omega[i]
+            disp[i, 0] += dxv
+            disp[i, 1] += dyv
+            d2 = disp[i, 0] * disp[i, 0] + disp[i, 1] * disp[i, 1]
+            if d2 > m or d2 != d2:
+                m = d2
+        cm[ch] = m
+    m = 0.0
+    for ch in range(nchunk):
+        if cm[ch] > m or cm[ch] != cm[ch]:
+            m = cm[ch]
+    return m
+
+
+def critical_dt(mass, inertia, radius, kn, ks, beta=0.0) -> float:
+    """sqrt(m_min / k_max) over translation (k_n) and rotation (I/(k_s r^2)), reduced for viscous damping
+    by (sqrt(1 + beta^2) - beta) (Hughes 1987 / Belytschko: critical step of a damped oscillator)."""
+    if len(mass) == 0:
+        return math.inf
+    t_tr = math.sqrt(float(mass.min()) / kn)
+    t_rot = math.sqrt(float((inertia / (radius ** 2)).min()) / ks)
+    return min(t_tr, t_rot) * (math.sqrt(1.0 + beta * beta) - beta)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Fused time loop (serial): many steps in one compiled call, for scenes without Python-side effects.
+# Python dispatch of ~10 kernels per step costs ~100 us, which dominates small systems; this loop returns to
+# Python only when it is done, when the Verlet list must be rebuilt, or when the run went unstable.
+# ---------------------------------------------------------------------------------------------------------
+from .contacts import _fast_blocks_parallel, _fast_serial_body, _serial_body  # noqa: E402
+from .walls import wall_forces  # noqa: E402
+
+
+@njit(cache=True, error_model="numpy")
+def run_fused(nsteps, pos, vel, force, radius, mass, inertia, theta, omega, torque, fixed, disp,
+              a, b, hist, fn, par, periodic, h, hdot, dt, gx, gy, damp_a, damp_c,
+              has_walls, cand, wpos, wvel, wmode, wtarget, walpha, wmaxspeed, kw, wforce, wcount,
+              skin, moved, stats, wstats, kout, energy, rolling, bonded, bcol, max_ratio, rmin, rmax):
+    """Returns (steps done, status): status 0 = done, 1 = rebuild needed (after a full step), 2 = unstable.
+
+    moved = [wall displacement since rebuild, affine strain since rebuild, time]; energy = [friction, viscous,
+    damping, wall work, cell work]."""
+    hdt = 0.5 * dt
+    hinv = np.zeros((2, 2))      # stays 0 outside a periodic cell: the pair kernel's minimum image is then off
+    L = np.zeros((2, 2))
+    lengths = np.empty(4)
+    for s in range(nsteps):
+        kick(vel, omega, force, torque, mass, inertia, fixed, hdt, damp_a, damp_c, kout)
+        energy[2] += kout[0]
+        if periodic:
+            det = h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0]
+            hinv[0, 0] = h[1, 1] / det
+            hinv[0, 1] = -h[0, 1] / det
+            hinv[1, 0] = -h[1, 0] / det
+            hinv[1, 1] = h[0, 0] / det
+            for i in range(2):
+                for j in range(2):
+                    L[i, j] = hdot[i, 0] * hinv[0, j] + hdot[i, 1] * hinv[1, j]
+        md2 = drift(pos, vel, theta, omega, disp, dt, periodic, L)
+        if periodic:
+            lmax = max(max(abs(L[0, 0]), abs(L[0, 1])), max(abs(L[1, 0]), abs(L[1, 1])))
+            moved[1] += lmax * dt
+            for i in range(2):
+                for j in range(2):
+                    h[i, j] += hdot[i, j] * dt
+            det = h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0]
+            hinv[0, 0] = h[1, 1] / det
+            hinv[0, 1] = -h[0, 1] / det
+            hinv[1, 0] = -h[1, 0] / det
+            hinv[1, 1] = h[0, 0] / det
+        if has_walls:
+            vm = 0.0
+            for w in range(4):
+                ax = 0 if w < 2 else 1
+                energy[3] -= wforce[w, ax] * wvel[w] * dt
+                wpos[w] += wvel[w] * dt
+                vm = max(vm, abs(wvel[w]))
+            moved[0] += vm * dt
+        moved[2] += dt
+        # forces at the new positions
+        for i in range(pos.shape[0]):
+            force[i, 0] = mass[i] * gx
+            force[i, 1] = mass[i] * gy
+            torque[i] = 0.0
+        if rolling or bonded:
+            _serial_body(pos, vel, omega, radius, mass, a, b, hist, fn, par, periodic, h, hinv, L, dt,
+                         force, torque, stats, rolling, bonded, bcol)
+        else:
+            _fast_serial_body(pos, vel, omega, radius, mass, a, b, hist, fn, par, h, hinv, L, dt, force, torque,
+                              stats)
+        energy[0] += stats[0]
+        energy[1] += stats[1]
+        if has_walls:
+            wall_forces(pos, vel, radius, mass, cand, wpos, wvel, kw, par[3], force, wforce, wcount, wstats)
+            energy[1] += wstats[1] * dt
+            # servo (PFC): outward speed G (sigma - target), G = alpha A / (k N_c dt), clipped
+            lengths[0] = wpos[3] - wpos[2]
+            lengths[1] = lengths[0]
+            lengths[2] = wpos[1] - wpos[0]
+            lengths[3] = lengths[2]
+            for w in range(4):
+                if wmode[w] == 1:
+                    ax = 0 if w < 2 else 1
+                    nrm = -1.0 if (w == 0 or w == 2) else 1.0
+                    fnorm = wforce[w, ax] * nrm
+                    sig = fnorm / lengths[w]
+                    nc = max(wcount[w], 1)
+                    G = walpha * lengths[w] / (kw * nc * dt)
+                    v = G * (sig - wtarget[w])
+                    v = max(-wmaxspeed, min(wmaxspeed, v))
+                    wvel[w] = v * nrm
+        kick(vel, omega, force, torque, mass, inertia, fixed, hdt, damp_a, damp_c, kout)
+        energy[2] += kout[0]
+        ratio = stats[2]
+        if has_walls and wstats[2] > ratio:
+            ratio = wstats[2]
+        vmax = math.sqrt(kout[1])
+        if not (ratio <= max_ratio) or not (vmax * dt <= 0.5 * rmin):
+            return s + 1, 2
+        # rebuild now if the *next* step could exceed the skin (one step of look-ahead, factor 2 margin),
+        # so that forces are never computed with a stale list
+        md = math.sqrt(md2) + 2.0 * vmax * dt
+        if periodic:
+            if 2.0 * md + moved[1] * (2.0 * rmax + skin) >= skin:
+                return s + 1, 1
+        else:
+            wv = 0.0
+            if has_walls:
+                for w in range(4):
+                    wv = max(wv, abs(wvel[w]))
+            if 2.0 * md >= skin or md + moved[0] + 2.0 * wv * dt >= skin:
+                return s + 1, 1
+    return nsteps, 0
+
+
+@njit(cache=True, error_model="numpy")
+def run_fused_parallel(nsteps, pos, vel, force, radius, mass, inertia, theta, omega, torque, fixed, disp,
+              a, b, hist, fn, par, periodic, h, hdot, dt, gx, gy, damp_a, damp_c,
+              has_walls, cand, wpos, wvel, wmode, wtarget, walpha, wmaxspeed, kw, wforce, wcount,
+              skin, moved, stats, wstats, kout, energy, rolling, bonded, bcol, max_ratio, rmin, rmax, boff, nblk,
+              nchunk):
+    """``run_fused`` with the parallel kernels (plain frictional model, grain-block contact kernel): one
+    compiled call for many steps, so that no Python runs between the parallel regions of a step."""
+    hdt = 0.5 * dt
+    hinv = np.zeros((2, 2))      # stays 0 outside a periodic cell: the pair kernel's minimum image is then off
+    L = np.zeros((2, 2))
+    lengths = np.empty(4)
+    for s in range(nsteps):
+        kick_parallel(vel, omega, force, torque, mass, inertia, fixed, hdt, damp_a, damp_c, kout, nchunk)
+        energy[2] += kout[0]
+        if periodic:
+            det = h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0]
+            hinv[0, 0] = h[1, 1] / det
+            hinv[0, 1] = -h[0, 1] / det
+            hinv[1, 0] = -h[1, 0] / det
+            hinv[1, 1] = h[0, 0] / det
+            for i in range(2):
+                for j in range(2):
+                    L[i, j] = hdot[i, 0] * hinv[0, j] + hdot[i, 1] * hinv[1, j]
+        md2 = drift_parallel(pos, vel, theta, omega, disp, dt, periodic, L, nchunk)
+        if periodic:
+            lmax = max(max(abs(L[0, 0]), abs(L[0, 1])), max(abs(L[1, 0]), abs(L[1, 1])))
+            moved[1] += lmax * dt
+            for i in range(2):
+                for j in range(2):
+                    h[i, j] += hdot[i, j] * dt
+            det = h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0]
+            hinv[0, 0] = h[1, 1] / det
+            hinv[0, 1] = -h[0, 1] / det
+            hinv[1, 0] = -h[1, 0] / det
+            hinv[1, 1] = h[0, 0] / det
+        if has_walls:
+            vm = 0.0
+            for w in range(4):
+                ax = 0 if w < 2 else 1
+                energy[3] -= wforce[w, ax] * wvel[w] * dt
+                wpos[w] += wvel[w] * dt
+                vm = max(vm, abs(wvel[w]))
+            moved[0] += vm * dt
+        moved[2] += dt
+        # forces at the new positions
+        reset_forces_parallel(force, torque, mass, gx, gy)
+        _fast_blocks_parallel(pos, vel, omega, radius, mass, a, b, hist, fn, par, h, hinv, L, dt, force, torque,
+                              stats, boff, nblk)
+        energy[0] += stats[0]
+        energy[1] += stats[1]
+        if has_walls:
+            wall_forces(pos, vel, radius, mass, cand, wpos, wvel, kw, par[3], force, wforce, wcount, wstats)
+            energy[1] += wstats[1] * dt
+            # servo (PFC): outward speed G (sigma - target), G = alpha A / (k N_c dt), clipped
+            lengths[0] = wpos[3] - wpos[2]
+            lengths[1] = lengths[0]
+            lengths[2] = wpos[1] - wpos[0]
+            lengths[3] = lengths[2]
+            for w in range(4):
+                if wmode[w] == 1:
+                    ax = 0 if w < 2 else 1
+                    nrm = -1.0 if (w == 0 or w == 2) else 1.0
+                    fnorm = wforce[w, ax] * nrm
+                    sig = fnorm / lengths[w]
+                    nc = max(wcount[w], 1)
+                    G = walpha * lengths[w] / (kw * nc * dt)
+                    v = G * (sig - wtarget[w])
+                    v = max(-wmaxspeed, min(wmaxspeed, v))
+                    wvel[w] = v * nrm
+        kick_parallel(vel, omega, force, torque, mass, inertia, fixed, hdt, damp_a, damp_c, kout, nchunk)
+        energy[2] += kout[0]
+        ratio = stats[2]
+        if has_walls and wstats[2] > ratio:
+            ratio = wstats[2]
+        vmax = math.sqrt(kout[1])
+        if not (ratio <= max_ratio) or not (vmax * dt <= 0.5 * rmin):
+            return s + 1, 2
+        # rebuild now if the *next* step could exceed the skin (one step of look-ahead, factor 2 margin),
+        # so that forces are never computed with a stale list
+        md = math.sqrt(md2) + 2.0 * vmax * dt
+        if periodic:
+            if 2.0 * md + moved[1] * (2.0 * rmax + skin) >= skin:
+                return s + 1, 1
+        else:
+            wv = 0.0
+            if has_walls:
+                for w in range(4):
+                    wv = max(wv, abs(wvel[w]))
+            if 2.0 * md >= skin or md + moved[0] + 2.0 * wv * dt >= skin:
+                return s + 1, 1
+    return nsteps, 0
