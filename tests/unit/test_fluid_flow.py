@@ -1,0 +1,177 @@
+"""Implicit pore-pressure solver (grainscale.fluid_flow): conservation, mass balance, stability, solvers."""
+import numpy as np
+import pytest
+
+from grainscale.fluid_flow import FlowSolver
+from grainscale.pore_geometry import PoreGeometry
+from grainscale.pore_network import build_network, rsa_disks
+
+R = 1e-4
+KF = 2.2e9
+MU = 1e-3
+
+
+def _setup(n=150, seed=1, w0=1e-7, solver="lu-pcg", box_r=(40, 30), rtol=1e-8):
+    box = np.array([0, box_r[0] * R, 0, box_r[1] * R])
+    pos, rad = rsa_disks(n, box, R, seed=seed)
+    net = build_network(pos, rad, walls=box)
+    geo = PoreGeometry(net, rad, w0=w0, v_floor=1e-4 * R * R)
+    geo.update_positions(pos, wallpos=box)
+    geo.update_areas()
+    geo.update_conductances(MU)
+    fs = FlowSolver(net.n_pores, net.th_tri, KF, MU, solver=solver, rtol=rtol)
+    return box, pos, rad, net, geo, fs
+
+
+def _zeros(n):
+    return np.zeros(n, dtype=np.bool_), np.zeros(n), np.zeros(n)
+
+
+@pytest.mark.parametrize("dt", [1e-7, 1e-5, 1e-3])
+def test_sealed_sample_conserves_fluid_every_step(dt):
+    box, pos, rad, net, geo, fs = _setup()
+    rng = np.random.default_rng(0)
+    p = np.zeros(net.n_pores)
+    m = geo.area.copy()
+    fixed, pf, src = _zeros(net.n_pores)
+    V_old = geo.area.copy()
+    x = pos.copy()
+    for k in range(30):
+        x += rng.normal(size=x.shape) * 2e-4 * R      # random grain jiggle: pores change volume
+        geo.update_positions(x, wallpos=box)
+        geo.update_areas()
+        geo.update_conductances(MU)
+        M0 = m.sum()
+        fs.step(dt, p, m, V_old, geo.area, geo.cond, fixed, pf, src)
+        V_old = geo.area.copy()
+        # issue bar: 1e-10 relative per step in a sealed sample (contents are updated with antisymmetric fluxes)
+        assert abs(m.sum() - M0) <= 1e-10 * M0
+        assert np.all(np.isfinite(p))
+    # rigid grains in a fixed sealed box: total pore area is invariant, so the mean pressure stays ~0:
+    # |mean p| << typical |p| (the local pressures are set by the local volume changes)
+    assert abs((p * geo.area).sum() / geo.area.sum()) <= 1e-6 * KF
+
+
+def test_undrained_uniform_compression_matches_kf_over_volume():
+    # shrinking the box by a factor s around rigid grains (grains moved affinely): sealed, so the fluid
+    # content is kept and p = Kf (m / V - 1) (exact discrete storage law); conductances are large enough that
+    # the pressure equalises: expect uniform p = Kf (V0/V1 - 1) within the solver tolerance (1e-6 relative)
+    box, pos, rad, net, geo, fs = _setup()
+    V0 = geo.area.sum()
+    p = np.zeros(net.n_pores)
+    m = geo.area.copy()
+    fixed, pf, src = _zeros(net.n_pores)
+    V_old = geo.area.copy()
+    s = 1 - 1e-5
+    for k in range(50):
+        b2 = box.copy()
+        b2[1] *= s ** (min(k + 1, 10) / 10)
+        x = pos.copy()
+        x[:, 0] *= s ** (min(k + 1, 10) / 10)
+        geo.update_positions(x, wallpos=b2)
+        geo.update_areas()
+        geo.update_conductances(MU)
+        fs.step(1e-4, p, m, V_old, geo.area, geo.cond, fixed, pf, src)
+        V_old = geo.area.copy()
+    V1 = geo.area.sum()
+    expected = KF * (V0 / V1 - 1)
+    assert np.all(np.abs(p - expected) <= 1e-6 * expected)
+
+
+def test_drained_mass_balance_and_decay_without_oscillation():
+    box, pos, rad, net, geo, fs = _setup()
+    n = net.n_pores
+    fixed = np.zeros(n, dtype=np.bool_)
+    fixed[net.wall_pores(0)] = True     # drained left wall at p = 0
+    pf = np.zeros(n)
+    src = np.zeros(n)
+    p = np.where(fixed, 0.0, 1e5)
+    m = geo.area * (1 + p / KF)
+    M0 = m.sum()
+    V = geo.area.copy()
+    prev = p.copy()
+    for k in range(40):
+        fs.step(2e-5, p, m, V, V, geo.cond, fixed, pf, src)
+        # mass balance: content + drained volume is constant (rounding of ~1e3 terms: 1e-13 relative)
+        assert abs(m.sum() + fs.drained_volume - M0) <= 1e-13 * M0
+        # backward Euler on a Laplacian with a positive storage term is an M-matrix scheme: pressures stay
+        # within [0, 1e5] and decay monotonically at every pore (no oscillation); solver tolerance 1e-3 Pa
+        assert p.min() >= -1e-2 and p.max() <= 1e5 + 1e-2
+        assert np.all(p <= prev + 1e-2)
+        prev = p.copy()
+    assert fs.drained_volume > 0
+    assert p.max() < 0.5e5        # it did drain (a weak check: the decay time is ~1e-4 s here)
+
+
+def test_fed_pores_receive_the_imposed_volume():
+    box, pos, rad, net, geo, fs = _setup()
+    n = net.n_pores
+    fixed = np.zeros(n, dtype=np.bool_)
+    pf = np.zeros(n)
+    src = np.zeros(n)
+    wp = net.wall_pores(2)
+    Q = 1e-9    # m^2/s per m
+    src[wp] = Q / len(wp)
+    p = np.zeros(n)
+    m = geo.area.copy()
+    M0 = m.sum()
+    V = geo.area.copy()
+    for k in range(20):
+        fs.step(1e-4, p, m, V, V, geo.cond, fixed, pf, src)
+    # content grows by Q t exactly (rounding); uniform pressure Kf Q t / Vp once equalised (solver 1e-6)
+    assert abs(m.sum() - M0 - Q * 20e-4) <= 1e-12 * M0
+    assert abs(fs.source_volume - Q * 20e-4) <= 1e-15
+    p_ref = KF * (M0 + Q * 20e-4) / V.sum() - KF
+    assert np.all(np.abs(p - p_ref) <= 2e-2 * p_ref)
+
+
+def test_zero_apertures_and_collapsing_pore_stay_finite():
+    # residual aperture 1e-12 R: conductances ~1e-36 smaller, near-zero; one pore collapses to the floor
+    box, pos, rad, net, geo, fs = _setup(w0=1e-16)
+    n = net.n_pores
+    t = int(np.argmin(geo.area))
+    fixed, pf, src = _zeros(n)
+    p = np.zeros(n)
+    m = geo.area.copy()
+    V_old = geo.area.copy()
+    x = pos.copy()
+    # move the three grains of the smallest all-grain pore towards its centroid until it is squeezed shut
+    tg = net.vgrain[net.tris]
+    t = int(np.nonzero((tg >= 0).all(axis=1))[0][np.argmin(geo.area[(tg >= 0).all(axis=1)])])
+    g3 = tg[t]
+    c = x[g3].mean(axis=0)
+    for k in range(30):
+        x[g3] += 0.04 * (c - x[g3])
+        geo.update_positions(x, wallpos=box)
+        geo.update_areas()
+        geo.update_conductances(MU)
+        fs.step(1e-7, p, m, V_old, geo.area, geo.cond, fixed, pf, src)
+        V_old = geo.area.copy()
+        assert np.all(np.isfinite(p)) and np.all(geo.area > 0)
+    # a squeezed pore reached the area floor (its raw area went <= 0; the pores around it expand, so their
+    # pressures may go strongly negative: no cavitation model) and every pressure stays finite; no triangle
+    # inverted (homothetic shrink)
+    floored = geo.area == geo.v_floor
+    assert geo.n_floor >= 1 and floored.sum() == geo.n_floor
+    assert np.all(np.isfinite(p)) and np.all(np.isfinite(m))
+    assert geo.n_inverted == 0
+
+
+@pytest.mark.parametrize("solver", ["jacobi-pcg", "direct"])
+def test_solvers_agree(solver):
+    res = {}
+    for s in ("lu-pcg", solver):
+        box, pos, rad, net, geo, fs = _setup(solver=s)
+        n = net.n_pores
+        fixed = np.zeros(n, dtype=np.bool_)
+        fixed[net.wall_pores(1)] = True
+        pf = np.where(fixed, 2e4, 0.0)
+        src = np.zeros(n)
+        p = np.zeros(n)
+        m = geo.area.copy()
+        V = geo.area.copy()
+        for k in range(5):
+            fs.step(1e-6, p, m, V, V, geo.cond, fixed, pf, src)
+        res[s] = p.copy()
+    # both converge to max(atol = 1e-3 Pa, rtol 1e-8 |p|) per pore; compare to 1e-2 Pa on 2e4 Pa
+    assert np.abs(res["lu-pcg"] - res[solver]).max() <= 1e-2

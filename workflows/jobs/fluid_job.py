@@ -1,0 +1,500 @@
+"""Jobs for the seed's four validation scenes of the pore fluid coupled to the grains (issue 4; seed quarterly
+report, Subtask 4.1, Figures 4-7).  Each builds a compacted packing (random placement + servo-wall compaction,
+``grainscale.packing.compact``), adds ``grainscale.fluid_effect.FluidEffect`` and checks an analytic expectation:
+
+* ``isochoric-pressurization``: fixed walls, pore pressure raised in stages (uniform injection); the total wall
+  stress rises by ``alpha dp`` with ``alpha = 1`` (rigid grains, EQUATIONS.md: Biot with incompressible grains)
+  while the effective (contact) stress is unchanged.  Check: fitted slope d sigma_wall / d p within 2 % of 1.
+* ``inflow-outflow``: sealed sample with fixed walls (grains held: a rigid skeleton, the seed's "rigid grains"
+  storage) fed then drained through the bottom wall in volume steps;
+  each plateau ``dp = M dVf / V`` with ``M = Kf / phi`` (rigid grains, fixed walls: the pore volume is fixed), and
+  the outflow returns the sample to its start.  Checks: plateaus within 2 %, return within 1 % of the peak.
+* ``uniaxial-pressurization``: grains held fixed, pressure stepped on the x_min face; width-averaged p(x, t)
+  against the 1D diffusion series ``p/p1 = 1 - sum 4/((2n+1) pi) sin((2n+1) pi x/(2L)) exp(-(2n+1)^2 pi^2 D t/(4L^2))``
+  (sealed far end), ``D = k M / mu`` with k from a steady Darcy solve on the same network and ``M = Kf / phi``.
+  Check: relative L2 error <= 5 %.
+* ``consolidation``: drained top, step load on the top wall (load-controlled by a servo whose gain is set by the
+  contact stiffness of the wall's grains), Terzaghi with ``c = (k/mu) / (1/E_oed + 1/M)`` from E_oed measured by a drained load step
+  on the same packing and k from a steady Darcy solve.  Checks: settlement error <= 5 % of the final settlement
+  for Tv >= 0.02, deep pore pressure within 2.5 % of the load right after loading.
+"""
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+
+from workflows.schema import Key, Section
+
+log = logging.getLogger(__name__)
+
+PACKING = Section("packing", [
+    Key("grains", "int", 300, "number of grains", lo=10, hi=200000),
+    Key("radius_m", "float", 1e-4, "mean grain radius", unit="m", lo=0.0, lo_open=True),
+    Key("polydispersity", "float", 0.2, "radii uniform in r (1 +- this)", lo=0.0, hi=0.9),
+    Key("aspect", "float", 1.0, "box height / width", lo=0.05, hi=20.0),
+    Key("compaction_stress_pa", "float", 1e5, "isotropic compaction stress", unit="Pa", lo=0.0, lo_open=True),
+    Key("normal_stiffness_n_per_m", "float", 1e7, "contact normal stiffness kn", unit="N/m", lo=0.0,
+        lo_open=True),
+    Key("friction", "float", 0.3, "Coulomb friction coefficient", lo=0.0, hi=10.0),
+    Key("density_kg_m3", "float", 2650.0, "grain density", unit="kg/m^3", lo=0.0, lo_open=True),
+], doc="random placement + servo-wall compaction (gravity off)")
+
+FLUID = Section("fluid", [
+    Key("bulk_modulus_pa", "float", 2.2e9, "fluid bulk modulus Kf", unit="Pa", lo=0.0, lo_open=True),
+    Key("viscosity_pa_s", "float", 1e-3, "fluid viscosity", unit="Pa s", lo=0.0, lo_open=True),
+    Key("residual_aperture_m", "float", 0.0, "residual aperture w0 (0 = 1e-3 mean radius)", unit="m", lo=0.0),
+    Key("solver", "str", "lu-pcg", "linear solver", choices=("lu-pcg", "cholmod-pcg", "jacobi-pcg", "direct")),
+    Key("pressure_every", "int", 1, "pressure solve every n mechanical steps", lo=1),
+    Key("conductance_every", "int", 1, "conductances refreshed every m pressure solves", lo=1),
+    Key("rebuild_tol", "float", 0.05, "regular-Delaunay violation that triggers a rebuild", lo=0.0),
+    Key("solver_rtol", "float", 1e-6, "pressure solve tolerance, relative to max |p|", lo=0.0, lo_open=True,
+        hi=1.0),
+    Key("dt_safety", "float", 0.3, "fraction of the fluid-coupling critical step", lo=0.01, hi=1.0),
+], doc="pore fluid on the regular-triangulation network")
+
+ISO = Section("isochoric", [
+    Key("stages_pa", "floats", [2e4, 4e4, 6e4, 8e4, 1e5], "pore pressure of each stage", unit="Pa"),
+    Key("steps_per_stage", "int", 1500, "DEM steps to relax each stage", lo=1),
+    Key("tolerance", "float", 0.02, "relative tolerance on d sigma / d p = 1", lo=0.0),
+])
+INOUT = Section("inflow_outflow", [
+    Key("volume_steps", "floats", [1e-6, 1e-6, -1e-6, -1e-6], "injected fluid per step, fraction of pore area",
+        unit="-"),
+    Key("injection_steps", "int", 400, "DEM steps over which each volume is injected", lo=1),
+    Key("rest_steps", "int", 600, "DEM steps of each plateau", lo=1),
+    Key("tolerance", "float", 0.02, "relative tolerance of the plateaus", lo=0.0),
+])
+UNI = Section("uniaxial", [
+    Key("pressure_pa", "float", 1e4, "pressure step on the x_min face", unit="Pa"),
+    Key("t_end_tc", "float", 0.5, "duration in units of L^2 / D", lo=0.0, lo_open=True),
+    Key("n_steps", "int", 2000, "time steps (grains fixed, so the step is the flow's)", lo=10),
+    Key("tolerance", "float", 0.05, "relative L2 tolerance", lo=0.0),
+])
+CONS = Section("consolidation", [
+    Key("load_pa", "float", 2e4, "step load on the top wall", unit="Pa", lo=0.0, lo_open=True),
+    Key("t_end_tc", "float", 1.0, "duration in units of H^2 / c", lo=0.0, lo_open=True),
+    Key("max_steps", "int", 60000, "cap on DEM steps", lo=100),
+    Key("tolerance", "float", 0.05, "settlement error tolerance (fraction of the final settlement)", lo=0.0),
+])
+
+
+# ---------------------------------------------------------------------------------------------- building blocks
+def dense_packing(grains=300, radius_m=1e-4, polydispersity=0.2, aspect=1.0, compaction_stress_pa=1e5,
+                  normal_stiffness_n_per_m=1e7, friction=0.3, density_kg_m3=2650.0, seed=0):
+    """A compacted packing in a walled box: RSA at ~0.45 then servo walls to the stress (no gravity).
+    Returns the Simulation (walls fixed afterwards)."""
+    from grainscale.contacts import ContactModel
+    from grainscale.integrate import LocalDamping
+    from grainscale.packing import compact
+    from grainscale.pore_network import rsa_disks
+    from grainscale.simulation import Simulation
+    from grainscale.state import Grains, Walls
+
+    R = radius_m
+    A = grains * math.pi * R * R * (1 + polydispersity ** 2 / 3) / 0.45
+    W = math.sqrt(A / aspect)
+    box = np.array([0.0, W, 0.0, W * aspect])
+    pos, rad = rsa_disks(grains, box, R, polydispersity=polydispersity, seed=seed, max_tries=5000)
+    g = Grains.create(pos, rad, density=density_kg_m3)
+    w = Walls.box(*box)
+    model = ContactModel(kn=normal_stiffness_n_per_m, friction=friction)
+    sim = Simulation(g, w, model, gravity=(0.0, 0.0), damping=LocalDamping(0.7))
+    w.max_speed = 0.05 * R / sim.dt
+    compact(sim, compaction_stress_pa)
+    for k in range(4):
+        w.set_velocity(k, 0.0)
+    # relax at fixed walls, then start from rest (a fluid added later sees no residual motion)
+    for _ in range(20):
+        sim.step(200)
+        if sim.unbalanced_force_ratio() < 1e-3:
+            break
+    sim.grains.vel[:] = 0.0
+    sim.grains.omega[:] = 0.0
+    return sim
+
+
+def add_fluid(sim, fluid: dict, **kw):
+    """Attach a FluidEffect to an existing Simulation (calls setup) and set a stable step."""
+    from grainscale.fluid_effect import FluidEffect
+
+    r = float(sim.grains.radius.mean())
+    w0 = fluid.get("residual_aperture_m", 0.0) or 1e-3 * r
+    fl = FluidEffect(bulk_modulus=fluid["bulk_modulus_pa"], viscosity=fluid["viscosity_pa_s"], residual_aperture=w0,
+                     solver=fluid.get("solver", "lu-pcg"), pressure_every=fluid.get("pressure_every", 1),
+                     conductance_every=fluid.get("conductance_every", 1), rebuild_tol=fluid.get("rebuild_tol", 0.05),
+                     rtol=fluid.get("solver_rtol", 1e-6), **kw)
+    sim.effects.append(fl)
+    fl.setup(sim)
+    sim._forces_valid = False
+    dts = fl.stable_dt(sim, safety=fluid.get("dt_safety", 0.3))
+    if dts < sim.dt:
+        log.info("fluid: DEM step reduced from %.3g s to %.3g s (fluid-coupling stiffness)", sim.dt, dts)
+        sim.dt = dts
+    return fl
+
+
+def network_permeability(fl, axis=0):
+    """Steady Darcy permeability (m^2) of the current network along ``axis``: p = 1 on the pores at the low
+    wall, 0 at the high wall, others sealed; ``k = Q mu L_eff / (dp W)`` with L_eff the distance between the
+    centroid layers of the two sets of boundary pores.  Also returns (L_eff, x_in)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    net, geo = fl.net, fl.geo
+    lo, hi = (0, 1) if axis == 0 else (2, 3)
+    a = np.zeros(net.n_pores, bool)
+    b = np.zeros(net.n_pores, bool)
+    a[net.wall_pores(lo)] = True
+    b[net.wall_pores(hi)] = True
+    b &= ~a
+    i, j = net.th_tri[:, 0], net.th_tri[:, 1]
+    C = geo.cond
+    n = net.n_pores
+    Lap = sp.coo_matrix((np.r_[-C, -C, C, C], (np.r_[i, j, i, j], np.r_[j, i, i, j])), shape=(n, n)).tocsr()
+    fixed = a | b
+    pf = np.where(a, 1.0, 0.0)
+    free = ~fixed
+    A = Lap[free][:, free]
+    rhs = -Lap[free][:, fixed] @ pf[fixed]
+    p = pf.copy()
+    p[free] = spla.spsolve(A.tocsc(), rhs)
+    q = Lap @ p
+    Q = float(q[a].sum())
+    c = geo.centroids()
+    x_in = float(np.average(c[a, axis], weights=geo.area[a]))
+    x_out = float(np.average(c[b, axis], weights=geo.area[b]))
+    wp = fl.sim.boundary.pos
+    Wd = (wp[3] - wp[2]) if axis == 0 else (wp[1] - wp[0])
+    L_eff = x_out - x_in
+    return Q * fl.mu * L_eff / (1.0 * Wd), L_eff, x_in
+
+
+def diffusion_1d(x, t, L, D):
+    """p/p1 for p(0)=p1, dp/dx(L)=0, p(x,0)=0 (Carslaw & Jaeger; the Terzaghi series in another variable)."""
+    x = np.asarray(x, dtype=float)[None, :]
+    t = np.asarray(t, dtype=float)[:, None]
+    s = np.zeros((t.shape[0], x.shape[1]))
+    for n in range(200):
+        k = (2 * n + 1) * math.pi / (2 * L)
+        s += 4 / ((2 * n + 1) * math.pi) * np.sin(k * x) * np.exp(-k * k * D * t)
+    return 1.0 - s
+
+
+def terzaghi_degree(Tv):
+    """Degree of consolidation U(Tv) (one drained face)."""
+    Tv = np.asarray(Tv, dtype=float)
+    U = np.zeros_like(Tv)
+    for m in range(200):
+        M = math.pi * (2 * m + 1) / 2
+        U += 2 / M ** 2 * np.exp(-M * M * Tv)
+    return 1.0 - U
+
+
+# ---------------------------------------------------------------------------------------------- the four runs
+def run_isochoric(packing: dict, fluid: dict, stages_pa, steps_per_stage, seed=0):
+    sim = dense_packing(**packing, seed=seed)
+    wl = sim.boundary
+    sim.step(200)
+    s0 = wl.stress().copy()
+    fl = add_fluid(sim, fluid)
+    out = {"p": [0.0], "wall_stress": [s0], "eff_stress": [s0]}
+    for ps in stages_pa:
+        fl.set_uniform_pressure(ps)
+        sim._forces_valid = False
+        sim.step(int(steps_per_stage))
+        pm = fl.mean_pressure()
+        s = wl.stress().copy()
+        # effective (contact) part: total minus the fluid load on the walls, p times the wall lengths
+        out["p"].append(pm)
+        out["wall_stress"].append(s)
+        out["eff_stress"].append(s - pm)
+    out = {k: np.asarray(v) for k, v in out.items()}
+    mean_s = out["wall_stress"].mean(axis=1)
+    slope = float(np.polyfit(out["p"], mean_s, 1)[0])
+    out["slope"] = slope
+    out["porosity"] = float(fl.geo.area.sum() / wl.area)
+    out["n_rebuilds"] = fl.n_rebuilds
+    return out
+
+
+def run_inflow_outflow(packing: dict, fluid: dict, volume_steps, injection_steps, rest_steps, seed=0,
+                       rigid=True):
+    sim = dense_packing(**packing, seed=seed)
+    if rigid:
+        # a rigid skeleton (grains held): the pore volume is fixed, so the storage is exactly phi / Kf
+        sim.grains.fixed[:] = True
+        sim.grains.vel[:] = 0.0
+    fl = add_fluid(sim, fluid, boundary={"y_min": "fed"})
+    Vp = float(fl.geo.area.sum())
+    phi = Vp / sim.boundary.area
+    M = fl.kf / phi
+    rate = {"q": 0.0}
+    fl.fed_flux["y_min"] = lambda t: rate["q"]
+    probe = np.linspace(0, fl.net.n_pores - 1, 4).astype(int)
+    th = int(np.argmax(fl.geo.cond))
+    rec = {"t": [], "p_mean": [], "p_probe": [], "V_probe": [], "q_throat": [], "injected": []}
+
+    t0 = sim.time
+
+    def record():
+        rec["t"].append(sim.time - t0)
+        rec["p_mean"].append(fl.mean_pressure())
+        rec["p_probe"].append(fl.p[probe].copy())
+        rec["V_probe"].append(fl.geo.area[probe].copy())
+        i, j = fl.net.th_tri[th]
+        rec["q_throat"].append(fl.geo.cond[th] * (fl.p[i] - fl.p[j]))
+        rec["injected"].append(fl.source_volume)
+
+    record()
+    plateaus = []
+    expected = []
+    cum = 0.0
+    for dv in volume_steps:
+        vol = dv * Vp
+        rate["q"] = vol / (injection_steps * sim.dt)
+        for _ in range(injection_steps // 10):
+            sim.step(10)
+            record()
+        rate["q"] = 0.0
+        for _ in range(rest_steps // 10):
+            sim.step(10)
+            record()
+        cum += vol
+        plateaus.append(fl.mean_pressure())
+        expected.append(M * cum / sim.boundary.area)
+    rec = {k: np.asarray(v) for k, v in rec.items()}
+    rec.update(plateaus=np.asarray(plateaus), expected=np.asarray(expected), M=M, phi=phi,
+               spread=float(fl.p.max() - fl.p.min()))
+    return rec
+
+
+def run_uniaxial(packing: dict, fluid: dict, pressure_pa, t_end_tc, n_steps, seed=0):
+    sim = dense_packing(**packing, seed=seed)
+    sim.grains.fixed[:] = True
+    sim.grains.vel[:] = 0.0
+    fl = add_fluid(sim, fluid, boundary={"x_min": "drained"}, drained_pressure={"x_min": 0.0})
+    k, L_eff, x_in = network_permeability(fl, axis=0)
+    phi = float(fl.geo.area.sum() / sim.boundary.area)
+    M = fl.kf / phi
+    D = k * M / fl.mu
+    L = float(sim.boundary.pos[1] - x_in)
+    T = L * L / D
+    fl.drained_pressure["x_min"] = pressure_pa
+    sim.dt = t_end_tc * T / n_steps
+    c = fl.geo.centroids()
+    nb = 12
+    edges = np.linspace(x_in, sim.boundary.pos[1], nb + 1)
+    which = np.clip(np.searchsorted(edges, c[:, 0]) - 1, 0, nb - 1)
+    xb = 0.5 * (edges[1:] + edges[:-1]) - x_in
+    out_t = t_end_tc * T * np.array([0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0])
+    prof = []
+    times = []
+    k_out = 0
+    t0 = sim.time
+    for s in range(n_steps):
+        sim.step(1)
+        while k_out < len(out_t) and sim.time - t0 >= out_t[k_out] * (1 - 1e-9):
+            w = fl.geo.area
+            num = np.bincount(which, weights=w * fl.p, minlength=nb)
+            den = np.bincount(which, weights=w, minlength=nb)
+            prof.append(num / den / pressure_pa)
+            times.append(sim.time - t0)
+            k_out += 1
+    prof = np.asarray(prof)
+    times = np.asarray(times)
+    ana = diffusion_1d(xb, times, L, D)
+    l2 = float(np.sqrt(((prof - ana) ** 2).sum() / (ana ** 2).sum()))
+    return dict(x=xb, t=times, profile=prof, analytic=ana, l2=l2, k=k, D=D, L=L, M=M, phi=phi, T=T)
+
+
+def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, seed=0):
+    sim = dense_packing(**packing, seed=seed)
+    wl = sim.boundary
+    base = packing["compaction_stress_pa"]
+    W = wl.width
+    # oedometric modulus: a drained (dry) load step of the same size on a copy of the state
+    state = sim.state_dict()
+    H0 = wl.height
+    # load until the settlement has converged (creep of the dry packing under the servo)
+    prev = None
+    for _ in range(60):
+        _load_top(sim, base + load_pa, None, 1000)
+        s_now = H0 - wl.height
+        if prev is not None and abs(s_now - prev) <= 2e-3 * abs(s_now):
+            break
+        prev = s_now
+    E_oed = load_pa / ((H0 - wl.height) / H0)
+    sim.load_state_dict(state)
+    sim._forces_valid = False
+    fl = add_fluid(sim, fluid, boundary={"y_max": "drained"}, drained_pressure={"y_max": 0.0})
+    k, L_eff, y_in = network_permeability(fl, axis=1)
+    phi = float(fl.geo.area.sum() / wl.area)
+    M = fl.kf / phi
+    H_box = float(wl.pos[3] - wl.pos[2])
+    # drainage length: from the base to the centroid layer of the drained (Dirichlet) top pores
+    top = fl.fixed
+    H = float(np.average(fl.geo.centroids()[top, 1], weights=fl.geo.area[top]) - wl.pos[2])
+    c = (k / fl.mu) / (1.0 / E_oed + 1.0 / M)
+    Tc = H * H / c
+    s_inf = load_pa * H_box / E_oed
+    B = M / (M + E_oed)
+    y0 = wl.pos[3]
+    y_deep = wl.pos[2] + 0.15 * H
+    rec = {"t": [], "settle": [], "p_deep": [], "sigma_total": []}
+    n = min(max_steps, int(math.ceil(t_end_tc * Tc / sim.dt)))
+    kstiff = (E_oed + M) / H * W
+
+    t0 = sim.time
+
+    def cb():
+        rec["t"].append(sim.time - t0)
+        rec["settle"].append(y0 - wl.pos[3])
+        deep = fl.geo.centroids()[:, 1] < y_deep      # recomputed: the network may have been rebuilt
+        rec["p_deep"].append(float(np.average(fl.p[deep], weights=fl.geo.area[deep])))
+        rec["sigma_total"].append(float(wl.stress()[3]))
+
+    _load_top(sim, base + load_pa, cb, n, every=max(1, n // 400))
+    rec = {kk: np.asarray(v) for kk, v in rec.items()}
+    Tv = rec["t"] / Tc
+    # instantaneous (undrained) settlement s_u = q H / (E_oed + M); then Terzaghi between s_u and s_inf
+    s_u = load_pa * H_box / (E_oed + M)
+    ana = s_u + (s_inf - s_u) * terzaghi_degree(Tv)
+    sel = Tv >= 0.02
+    err = float(np.max(np.abs(rec["settle"][sel] - ana[sel])) / s_inf) if sel.any() else float("nan")
+    early = (Tv > 0.0) & (Tv < 0.01)
+    p_deep0 = float(rec["p_deep"][early].max()) if early.any() else float("nan")
+    return dict(rec, Tv=Tv, analytic=ana, err=err, E_oed=E_oed, k=k, M=M, phi=phi, c=c, Tc=Tc, s_inf=s_inf,
+                B=B, p_deep0=p_deep0, load=load_pa, H=H)
+
+
+def _load_top(sim, target_pa, cb, n_steps, k_total=None, every=100, gain=0.2):
+    """Load control of the top wall: its velocity from the stress error, with a gain scaled by the total
+    (skeleton + undrained fluid) stiffness ``k_total`` (N/m per m) so that it does not overshoot."""
+    wl = sim.boundary
+    wl.set_velocity(3, 0.0)
+    W = wl.width
+    if k_total is None:
+        k_total = sim.model.kn * max(1, int(W / (2 * float(sim.grains.radius.mean())))) / W * W
+    for s in range(int(n_steps)):
+        err = wl.stress()[3] - target_pa
+        v = gain * err * W / (k_total * sim.dt)
+        wl.vel[3] = float(np.clip(v, -wl.max_speed, wl.max_speed))
+        sim.step(1)
+        if cb is not None and s % every == 0:
+            cb()
+
+
+# ---------------------------------------------------------------------------------------------- job glue
+def _store_run(ctx, name, out, checks):
+    store = ctx.results
+    for k, v in out.items():
+        if isinstance(v, np.ndarray):
+            store.put(f"/grainscale/fluid/{name}/{k}", v)
+        elif isinstance(v, (int, float, np.floating, np.integer)):
+            store.attrs(f"/grainscale/fluid/{name}", **{k: float(v)})
+    for c in checks:
+        store.check(*c)
+    store.flush()
+
+
+def _run_iso(ctx):
+    s = ctx.scene
+    c = s.get("isochoric", ISO.defaults())
+    out = run_isochoric(s["packing"], s["fluid"], c["stages_pa"], c["steps_per_stage"], seed=ctx.seed)
+    err = abs(out["slope"] - 1.0)
+    _store_run(ctx, "isochoric", out, [("isochoric_wall_stress_slope", err, c["tolerance"], err <= c["tolerance"],
+                                        f"fitted d sigma_wall/d p = {out['slope']:.4f}, expected alpha = 1")])
+
+
+def _run_inout(ctx):
+    s = ctx.scene
+    c = s.get("inflow_outflow", INOUT.defaults())
+    out = run_inflow_outflow(s["packing"], s["fluid"], c["volume_steps"], c["injection_steps"], c["rest_steps"],
+                             seed=ctx.seed)
+    pl, ex = out["plateaus"], out["expected"]
+    peak = float(np.abs(ex).max())
+    nz = np.abs(ex) > 1e-12 * peak
+    err = float(np.max(np.abs(pl[nz] - ex[nz]) / np.abs(ex[nz]))) if nz.any() else 0.0
+    ret = float(abs(pl[-1]) / peak)
+    _store_run(ctx, "inflow_outflow", out, [
+        ("inflow_plateaus_rel", err, c["tolerance"], err <= c["tolerance"], "plateau mean p vs M dVf / V"),
+        ("outflow_return_rel", ret, 0.01, ret <= 0.01, "final pressure / peak plateau")])
+
+
+def _run_uni(ctx):
+    s = ctx.scene
+    c = s.get("uniaxial", UNI.defaults())
+    out = run_uniaxial(s["packing"], s["fluid"], c["pressure_pa"], c["t_end_tc"], c["n_steps"], seed=ctx.seed)
+    _store_run(ctx, "uniaxial", out, [("uniaxial_l2_rel", out["l2"], c["tolerance"], out["l2"] <= c["tolerance"],
+                                       f"width-averaged p(x,t) vs 1D diffusion, D = {out['D']:.4g} m^2/s")])
+
+
+def _run_cons(ctx):
+    s = ctx.scene
+    c = s.get("consolidation", CONS.defaults())
+    out = run_consolidation(s["packing"], s["fluid"], c["load_pa"], c["t_end_tc"], c["max_steps"], seed=ctx.seed)
+    dp = abs(out["p_deep0"] - out["load"]) / out["load"]
+    _store_run(ctx, "consolidation", out, [
+        ("consolidation_settlement_err", out["err"], c["tolerance"], out["err"] <= c["tolerance"],
+         "max |s - s_Terzaghi| / s_inf over Tv >= 0.02"),
+        ("consolidation_deep_pressure", dp, 0.025, dp <= 0.025, "deep pore pressure after loading vs the load")])
+
+
+def _report(name, plots):
+    """Report builder: ``plots`` = [(x key, [y keys], title)]; 2D y arrays (nt, nx) against x (nx) are drawn as
+    one line per row, the second key dashed (the analytic solution)."""
+    def report(h5, rep):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        g = h5.get(f"grainscale/fluid/{name}")
+        if g is None:
+            rep.section(name, "no results")
+            return
+        rep.section(name, ", ".join(f"{k} = {v:.4g}" for k, v in g.attrs.items() if isinstance(v, float)))
+        for xk, yks, title in plots:
+            if xk not in g or not all(y in g for y in yks):
+                continue
+            fig, ax = plt.subplots(figsize=(6.5, 4))
+            x = g[xk][()]
+            for n, yk in enumerate(yks):
+                y = g[yk][()]
+                style = "-" if n == 0 else "--"
+                if y.ndim == 2 and y.shape[0] != len(x):
+                    for r, row in enumerate(y):
+                        ax.plot(x, row, style, color=f"C{r % 10}", label=yk if r == 0 else None)
+                else:
+                    ax.plot(x, y, style, label=yk)
+            ax.set_xlabel(xk)
+            ax.set_title(title)
+            ax.legend(fontsize=8)
+            rep.figure(fig, f"{name}_{yks[0]}", title)
+        if "checks" in h5:
+            for cn, cg in h5["checks"].items():
+                rep.check(cn, float(cg.attrs["value"]), float(cg.attrs["tolerance"]), bool(cg.attrs["passed"]),
+                          str(cg.attrs.get("detail", "")))
+    return report
+
+
+JOBS = {
+    "isochoric-pressurization": ([PACKING, FLUID, ISO], ("packing", "fluid"), _run_iso,
+                                 _report("isochoric", [("p", ["wall_stress"], "total wall stress vs pore pressure "
+                                                        "(Fig. 4); slope 1 expected"),
+                                                       ("p", ["eff_stress"], "effective wall stress vs p")])),
+    "inflow-outflow": ([PACKING, FLUID, INOUT], ("packing", "fluid"), _run_inout,
+                       _report("inflow_outflow", [("t", ["p_probe"], "pressure at four pores (Fig. 5)"),
+                                                  ("t", ["q_throat"], "pore-to-pore flow in one throat"),
+                                                  ("t", ["V_probe"], "pore volumes"),
+                                                  ("t", ["injected"], "injected volume")])),
+    "uniaxial-pressurization": ([PACKING, FLUID, UNI], ("packing", "fluid"), _run_uni,
+                                _report("uniaxial", [("x", ["profile", "analytic"],
+                                                      "p(x,t)/p1, network (solid) vs 1D diffusion (dashed), Fig. 6")])),
+    "consolidation": ([PACKING, FLUID, CONS], ("packing", "fluid"), _run_cons,
+                      _report("consolidation", [("Tv", ["settle", "analytic"], "settlement vs Terzaghi (Fig. 7)"),
+                                                ("Tv", ["p_deep"], "deep pore pressure"),
+                                                ("settle", ["sigma_total"], "total stress vs settlement")])),
+}
