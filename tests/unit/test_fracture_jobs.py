@@ -1,0 +1,71 @@
+"""The built-in scenes fracture-tension, gas-invasion and regime-map end to end at small sizes: results.h5
+layout, the physical checks, the report."""
+import h5py
+import numpy as np
+
+from workflows.api import run_scene
+
+
+def test_fracture_tension_scene(tmp_path):
+    h5 = run_scene("fracture-tension", tmp_path / "o", ["packing.grains=120", "tension.steps_per_stage=300",
+                                                        "tension.uniform_stages_pa=[5e4, 1e5]",
+                                                        "tension.injection_stages_pa=[5e4, 1e5]"], progress=False)
+    with h5py.File(h5, "r") as f:
+        assert f.attrs["status"] == "complete"
+        t, u = f["grainscale/fracture/tension/tension"], f["grainscale/fracture/tension/no_tension"]
+        # same packing: same grains, bonds only in the tension version
+        assert t.attrs["bonds_initial"] > 50 and u.attrs["bonds_initial"] == 0
+        assert t["wall_stress"].shape == (3, 4) and t["broken"].shape == (3,)
+        # uniform pressure: slope alpha = 1 within 2 % and no bond broken (checks; see fracture_job docstring)
+        for name in ("fracture_tension_uniform_slope", "fracture_no_tension_uniform_slope",
+                     "fracture_uniform_no_breakage"):
+            assert bool(f["checks"][name].attrs["passed"]), name
+        # local injection breaks bonds at 1e5 Pa with strengths 10 N/m, 4 in the weak beds (scene file); the
+        # seepage force near the injector is ~ dp * d ~ 1e5 Pa * 2e-4 m = 20 N/m
+        assert t["broken"][-1] > 0 and t["broken"][0] == 0
+        assert np.all(np.diff(t["broken"][()]) >= 0)     # bonds break for good
+        assert t.attrs["k_before"] > 0 and t.attrs["k_after"] > 0
+    assert (tmp_path / "o" / "report" / "fracture_tension_map.png").exists()
+
+
+def test_gas_invasion_scene(tmp_path):
+    h5 = run_scene("gas-invasion", tmp_path / "o", ["packing.grains=200", "gas.steps=3000"], progress=False)
+    with h5py.File(h5, "r") as f:
+        g = f["grainscale/fracture/gas"]
+        assert g.attrs["regime"] in ("fracturing", "capillary invasion")
+        n = g["n_invaded"][()]
+        assert n[-1] > 0 and np.all(np.diff(n) >= 0)       # drainage: invaded pores never revert
+        sat = g["saturation"][()]        # not monotonic: gas pores change volume as grains move
+        assert 0 < sat[-1] < 1 and sat[-1] < sat[0]
+        assert int(g.attrs["n_snapshots"]) >= 1
+    assert (tmp_path / "o" / "report" / "gas_invasion_pattern.png").exists()
+
+
+def test_regime_map_scene(tmp_path):
+    # 2 x 2 corners of the sweep: N_f = 1.2, 0.12 (fine) and 0.012, 0.0012 (coarse); the scene's own check
+    # (N_f >= 1 fractures, N_f <= 0.02 does not) must pass.  At 120 grains one coarse run misclassifies (three
+    # invaded throats, one opened at the wall), so 200 grains as in the scene.
+    h5 = run_scene("regime-map", tmp_path / "o", ["regime.radii_m=[1e-5, 1e-3]", "regime.stresses_pa=[1e4, 1e5]",
+                                                  "regime.grains=200", "regime.steps=4000", "regime.workers=2"],
+                   progress=False)
+    with h5py.File(h5, "r") as f:
+        g = f["grainscale/fracture/regime"]
+        assert g["fracturing_number"].shape == (4,)
+        assert bool(f["checks/regime_trend_fracturing_number"].attrs["passed"])
+    assert (tmp_path / "o" / "report" / "regime_map.png").exists()
+
+
+def test_hard_case_high_capillary_pressure_soft_contacts():
+    # Issue 7 hard case: gas pressure far above the confining stress against soft contacts (kn = 1e5 N/m: the
+    # confining stress alone gives overlaps of 0.01 r; the gas drives grains apart up to several times that).
+    # Expected: the run completes (no InstabilityError: overlap ratio < 0.9, finite speeds, network rebuilt as
+    # needed), the gas pressure reaches > 5x the confining stress, and the outcome is fracturing (N_f = 2.4).
+    from workflows.jobs.fluid_job import PACKING
+    from workflows.jobs.fracture_job import GAS, run_gas_invasion
+
+    pk = dict(PACKING.defaults(), grains=150, radius_m=1e-5, compaction_stress_pa=5e3, normal_stiffness_n_per_m=1e5)
+    out = run_gas_invasion(pk, dict(GAS.defaults(), confining_stress_pa=5e3, steps=3000, ramp_to_entry=6.0),
+                           seed=0, snapshots=False)
+    assert np.all(np.isfinite(out["p_gas"]))
+    assert out["p_gas"].max() > 5 * 5e3
+    assert out["regime"] == "fracturing"
