@@ -23,14 +23,22 @@ EXIT_UNSTABLE = 3
 def _parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    p = argparse.ArgumentParser(prog="grain2biot", description="Sediment poromechanics from grains to beds.")
+    # the common options work before or after the command (`grain2biot -q run` and `grain2biot run -q`)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS,
+                        help="more log output (-vv for debug)")
+    common.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                        help="warnings and errors only, no progress bars")
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    p = argparse.ArgumentParser(prog="grain2biot", description="Sediment poromechanics from grains to beds.",
+                                parents=[common])
     p.add_argument("--version", action="version", version=f"grain2biot {__version__}")
-    p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
-    p.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only, no progress bars")
-    p.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
-    r = sub.add_parser("run", help="run a scene (default: the built-in default scene)")
+    def command(name: str, help: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=help, parents=[common])
+
+    r = command("run", "run a scene (default: the built-in default scene)")
     r.add_argument("scene", nargs="?", help="scene file (.toml) or built-in scene name")
     r.add_argument("-o", "--out", type=Path, help="output folder (default runs/<run name>)")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -39,11 +47,11 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address for ensembles")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
 
-    sub.add_parser("scenes", help="list the built-in scenes")
-    c = sub.add_parser("check", help="validate a scene without running it")
+    command("scenes", "list the built-in scenes")
+    c = command("check", "validate a scene without running it")
     c.add_argument("scene", nargs="?")
     c.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE")
-    rp = sub.add_parser("report", help="rebuild OUT/report from OUT/results.h5")
+    rp = command("report", "rebuild OUT/report from OUT/results.h5")
     rp.add_argument("out", type=Path)
     return p
 
@@ -95,6 +103,9 @@ def _dispatch(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    for name, default in (("verbose", 0), ("quiet", False), ("debug", False)):
+        if not hasattr(args, name):
+            setattr(args, name, default)
     _setup_logging(args.verbose if not args.quiet else 0, args.quiet)
     if args.command == "run" and args.verbose == 0 and not args.quiet:
         logging.getLogger().setLevel(logging.INFO)

@@ -16,11 +16,11 @@ from workflows.api import run_scene
 from workflows.schema import SceneError
 
 SMALL = {
-    # terzaghi: ny 20 instead of 40 (error measured 2.7e-3 at 20 cells with grading 3; bound 1e-2)
-    "terzaghi": ({"ny": 20, "n_out": 12}, "terzaghi_pressure_rel_l2", 1e-2),
-    # mandel: 20 cells across instead of 40 (peak error measured ~1e-4; bound 5e-3 as issue 2's 0.5 %)
+    # terzaghi: ny 40 instead of 80 (error measured 1.5e-3 at 40 cells, 14:27 UTC; bound 5e-3)
+    "terzaghi": ({"ny": 40, "n_out": 12}, "terzaghi_pressure_rel_l2", 5e-3),
+    # mandel: 20 cells across instead of 40 (peak error measured 1.7e-4; bound 5e-3 as issue 2's 0.5 %)
     "mandel": ({"nx": 20, "ny": 2, "n_out": 40}, "mandel_centre_peak_rel", 5e-3),
-    # cryer: the scene's own 512-tet octant (peak error 0.9 %; issue 2 asks 2 %), fewer steps
+    # cryer: the scene's own 512-tet octant (peak error measured 0.83 % with 40 steps; issue 2 asks 2 %)
     "cryer": ({"n_steps": 40, "n_out": 40}, "cryer_centre_overshoot_rel", 2e-2),
     # layered bed: coarser layers; the final settlement is the drained 1D value within 5 % (measured 0.9995)
     "layered-bed": ({"nx": 4, "ny_per_layer": 4, "n_out": 12}, "layered_settlement_consolidation", None),
@@ -75,8 +75,9 @@ def test_builtin_scene_runs_and_matches_analytic(scene, tmp_path):
             assert pc.max() > pc[0] * (1.3 if scene == "cryer" else 1.01)
             assert "curve_centre_pressure" in g["analytic"]
         else:
-            # the fluid volume balance is recorded per step; 1e-8 is issue 2's target (measured 3e-8 with the
-            # core solver at the time of writing: the bound here is 1e-6 so the layout is tested regardless)
+            # the fluid volume balance is recorded per step; 1e-8 is issue 2's target (measured 9.4e-9 on this
+            # reduced mesh and 2.3e-8 on the scene's own, 14:27 UTC: the bound here is 1e-6, the 1e-8 target is
+            # the core's to meet and is reported by the scene's check)
             assert "residual_rel" in g["volume_balance"]
             assert float(f["checks/layered_volume_balance_rel"].attrs["value"]) < 1e-6
             assert 0.95 <= value <= 1.001
@@ -183,5 +184,26 @@ tag = "top"
         # output times reach Tv = 1 (t_end_tc = 1, L = 10 m): the last is h^2 / c
         assert t_end == pytest.approx(100.0 / mat.c, rel=1e-12)
         pa = analytic.terzaghi_pressure(g["points"][:, 1], t_end, mat, 1.0, 10.0)
-        # 40 uniform cells: the scene check of the built-in column measured ~3e-3 at this resolution
+        # 40 uniform cells, Tv = 1: the built-in column measured ~1.5e-3 at this resolution (graded); bound 1e-2
         assert np.linalg.norm(g["pressure"][-1] - pa) / np.linalg.norm(pa) < 1e-2
+
+
+def test_upscaled_reader_takes_rve_tensor_and_rigid_grain_alpha(tmp_path):
+    # what an `rve` run writes: a 2x2 permeability and a measured alpha a hair above 1 (rigid grains, noise).
+    # The hand-over rules (upscaling.properties.to_continuum_material): scalar k = trace/2, alpha within 1 %
+    # above 1 passed as exactly 1; K_pa is K2D = lambda + G.
+    from upscaling.properties import EffectiveProperties
+    from workflows.jobs.continuum_job import read_upscaled
+
+    props = EffectiveProperties(K=2.0e8, G=4.0e7, alpha=1.0007, M=1.2e10, B=0.98, Ku=1.22e10,
+                                permeability=[[1.2e-18, 1e-20], [1e-20, 0.8e-18]], porosity=0.18,
+                                Kf=2.2e9, viscosity=1e-3)
+    path = tmp_path / "results.h5"
+    with h5py.File(path, "w") as f:
+        f.create_group("upscaling").attrs.update(props.finite_attrs())
+    mat = read_upscaled(path, dim=2)
+    assert mat.alpha == 1.0
+    assert mat.permeability == pytest.approx(1.0e-18, rel=1e-12)
+    assert mat.K == pytest.approx(2.0e8) and mat.lam == pytest.approx(2.0e8 - 4.0e7)
+    with pytest.raises(ValueError, match="3D mesh"):
+        read_upscaled(path, dim=3)

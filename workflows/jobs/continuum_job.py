@@ -154,6 +154,19 @@ def read_upscaled(path, dim: int, allow_textbook=False):
         if missing:
             raise ValueError(f"[continuum] material = 'upscaled:{path}': /upscaling lacks attributes {missing}")
         visc = float(a["viscosity"]) if "viscosity" in a else float(a.get("viscosity_pa_s", 1e-3))
+        tensor = np.ndim(a["permeability_m2"]) == 2
+    if tensor:
+        # an `rve` run: its 2x2 permeability and measured alpha go through the upscaling hand-over rules
+        # (scalar k = trace/2; alpha within 1 % above 1 is rigid-grain noise and passed as 1)
+        from upscaling.properties import EffectiveProperties
+
+        kw = EffectiveProperties.from_results(path).to_continuum_material()
+        if dim != kw.pop("dim", 2):
+            raise ValueError(f"[continuum] material = 'upscaled:{path}': upscaled 2D (plane-strain) moduli cannot "
+                             f"be used on a {dim}D mesh")
+        return BiotMaterial.from_moduli(**kw, allow_textbook=allow_textbook)
+    with h5py.File(path, "r") as f:
+        a = f["upscaling"].attrs
         return BiotMaterial.from_moduli(float(a["K_pa"]), float(a["G_pa"]), alpha=float(a["alpha"]),
                                         M=float(a["M_pa"]), permeability=float(a["permeability_m2"]),
                                         viscosity=visc, dim=dim, allow_textbook=allow_textbook)
