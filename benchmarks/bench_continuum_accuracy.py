@@ -107,9 +107,15 @@ def run_point(case, scheme, n=None, growth=None, dt0_tc=None):
         pe = exact(sol.points, t)
         errs.append(np.sqrt(np.sum(w * (sol.pressure[i] - pe) ** 2) / np.sum(w * pe**2)))
     return dict(scheme=scheme, n=n, growth=growth, dt0_tc=dt0_tc, err=float(np.max(errs)),
-                err_by_T=[float(e) for e in errs], wall_s=wall,
+                err_by_T=[float(e) for e in errs], T=[float(t / tc) for t in sol.times], wall_s=wall,
                 n_steps=int(sol.stats["n_steps"]), n_dofs=int(sol.stats["n_dofs"]),
                 n_fact=int(sol.stats["n_factorisations"]))
+
+
+def _at_T(row, T):
+    """The error of a run at the evaluation time nearest T (uniform runs snap T up to their step grid)."""
+    i = int(np.argmin(np.abs(np.asarray(row["T"]) - T)))
+    return row["err_by_T"][i]
 
 
 def _fit(xs, ys):
@@ -142,7 +148,7 @@ def sweep(name, case_fn, sizes, grading, be_list, n_list, growths, dt0s, n_space
     fine = [r for r in rows if r["size"] == finest]
     orders = {}
     for sch in ("be-uniform", "bdf2-uniform"):
-        pts = sorted([(r["n"], r["err_by_T"][-2]) for r in fine if r["scheme"] == sch], key=lambda x: x[0])
+        pts = sorted([(r["n"], _at_T(r, 0.3)) for r in fine if r["scheme"] == sch], key=lambda x: x[0])
         floor = min(e for _, e in pts)
         use = [(n, e) for n, e in pts if e > 3 * floor] or pts[:2]
         if len(use) >= 2:
@@ -150,7 +156,7 @@ def sweep(name, case_fn, sizes, grading, be_list, n_list, growths, dt0s, n_space
     sp = []
     for size in sizes:
         r = run_point(case_fn(size, 1.0), "bdf2-uniform", n=n_space_steps)
-        sp.append((size, r["err_by_T"][-2]))
+        sp.append((size, _at_T(r, 0.3)))
     orders["space_p2p1_uniform_mesh"] = -_fit([s for s, _ in sp], [e for _, e in sp])[0]
     out["orders"] = orders
     out["space_sweep"] = sp

@@ -219,8 +219,8 @@ def main(argv=None):
     for name, r in rows:
         print(f"{name:32s} {r['wall_s']:8.2f} {r['assembly_s']:8.2f} {r['factor_s']:9.2f} {r['per_step_s']:8.3f}")
     if "speedup_vs_plain" in res:
-        print(f"ours / plain wall-time ratio: {1 / res['speedup_vs_plain']:.2f} (speed-up {res['speedup_vs_plain']:.2f}x);"
-              f" base-pressure agreement {res['p_base_rel_diff']:.1e}")
+        print(f"ours / plain wall-time ratio: {1 / res['speedup_vs_plain']:.2f} "
+              f"(speed-up {res['speedup_vs_plain']:.2f}x); base-pressure agreement {res['p_base_rel_diff']:.1e}")
     print(f"bar (FEniCSx 0.5.2, 5.1 s): {'met' if res['meets_bar_5p1s'] else 'NOT met'}")
     if args.big:
         big = run_big()

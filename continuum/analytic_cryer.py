@@ -1,11 +1,14 @@
 """Cryer's problem: a poroelastic sphere under a sudden confining load with a drained surface.
 
-Setting (Cryer 1963; Gibson, Knight & Taylor 1963; Cheng 2016, *Poroelasticity*, Sec. 7.10;
-Detournay & Cheng 1993, Sec. 5.4). A sphere of radius ``R`` is loaded at ``t = 0+`` by a uniform compressive
-surface traction ``q`` (sigma_rr(R) = -q, tension positive) while its surface is drained (p(R) = 0). Unknowns
-are the radial displacement u(r, t) and the pore pressure p(r, t).
+Setting (Cryer 1963; Gibson, Knight & Taylor 1963; Cheng 2016, *Poroelasticity*, Sec. 7, as BENCHMARKS.md
+cites it; Detournay & Cheng 1993).  None of these could be read here: the solution below is derived from the
+governing equations of EQUATIONS.md and checked by its limits, by an independent numerical Laplace inversion and
+by the FE solver (tests/verification/test_continuum_cryer.py).  A sphere of radius ``R`` is loaded at ``t = 0+``
+by a uniform compressive surface traction ``q`` (sigma_rr(R) = -q, tension positive) while its surface is
+drained (p(R) = 0).  Unknowns are the radial displacement u(r, t) and the pore pressure p(r, t).
 
-Derivation used here (written out so it can be checked line by line).  With ``Kv = K + 4G/3`` (the P-wave /
+Derivation used here (written out so it can be checked line by line).  K is the 3D drained bulk modulus
+(``BiotMaterial.K3D``).  With ``Kv = K + 4G/3`` (the P-wave /
 oedometric modulus) and the displacement irrotational, equilibrium ``div(sigma' - alpha p I) = 0`` integrates to
 
     Kv * eps(r, t) - alpha * p(r, t) = f(t)                          (eps = div u, uniform in space)
@@ -24,7 +27,7 @@ The surface condition ``(lambda + 2G) eps(R) - 4G u(R)/R = -q`` with ``u(R)/R = 
 
 Checks built into the formulas: ``p(r, 0+) = A / (S + beta) = B q`` (Skempton, B = alpha M / Ku) and
 ``p -> 0`` as t -> oo.  The poles are ``x_n = i xi_n`` with ``xi_n`` the positive roots of the characteristic
-equation (Cryer's equation in the form of Cheng 2016, eq. 7.245, up to the naming of the constants)
+equation (derived here; compare constants before matching it to a published form of Cryer's equation)
 
     F(xi) = (S + beta) xi^2 sin(xi) + 3 beta (xi cos(xi) - sin(xi)) = 0,
 
@@ -36,11 +39,12 @@ and the residue theorem gives, with s_n = -c xi_n^2 / R^2,
 evaluated in complex arithmetic (the sum is real).  The surface displacement follows from the same relations:
 ``u(R, t)/R = (-q + alpha pbar(t)) / (3 K)`` (undrained start ``-q/(3 Ku)``, drained end ``-q/(3K)``).
 
-:func:`talbot_inverse` inverts the Laplace-space expressions numerically (fixed Talbot contour, Abate &
+:func:`talbot_inverse` inverts the Laplace-space expressions numerically (fixed Talbot contour of Abate &
 Valko 2004) as an independent check of the series in the tests.
 
 The centre pressure rises above its initial value B q before it decays (the Mandel-Cryer effect): about 1.5
-times for incompressible constituents and a drained Poisson ratio near zero (Cryer 1963; Cheng 2016 Fig. 7.13).
+times for incompressible constituents and a drained Poisson ratio near zero (BENCHMARKS.md: "about 1.5 times for
+common sets"; this module gives 1.575 at nu = 0 and 1.473 at nu = 0.1 with alpha = 1, B -> 1).
 """
 from __future__ import annotations
 
@@ -221,7 +225,7 @@ class CryerSolution:
 
 
 def talbot_inverse(F, t, n=48):
-    """Fixed-Talbot numerical inverse Laplace transform of F at times t > 0 (Abate & Valko 2004, eq. 27)."""
+    """Fixed-Talbot numerical inverse Laplace transform of F at times t > 0 (Abate & Valko 2004)."""
     t = np.atleast_1d(np.asarray(t, dtype=float))
     out = np.empty_like(t)
     k = np.arange(1, n)

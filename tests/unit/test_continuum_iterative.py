@@ -128,3 +128,25 @@ def test_fits_direct_calibration():
     assert fits_direct(20_000, 3, 80 * 20_000, mem_bytes=gb)
     with pytest.raises(ValueError, match="n_dofs"):
         fits_direct(0, 2, 10)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_rigid_body_modes_are_the_elasticity_nullspace(dim):
+    # translations and infinitesimal rotations produce no strain: the unconstrained stiffness annihilates them
+    # exactly (up to round-off); a sign error in a rotation column would leave an O(1) residual
+    from skfem import ElementTetP2, MeshTet
+
+    if dim == 2:
+        m, e = MeshTri.init_tensor(np.linspace(0, 1, 4), np.linspace(0, 2, 5)), ElementTriP2()
+    else:
+        m, e = MeshTet.init_tensor(*(np.linspace(0, 1, 3),) * 3), ElementTetP2()
+    bu = Basis(m, ElementVector(e))
+    A = asm(linear_elasticity(2.0, 1.0), bu)
+    comp = np.zeros(bu.N, int)
+    for c, idx in enumerate(bu.split_indices()):
+        comp[idx] = c
+    B = rigid_body_modes(bu.doflocs.T, comp)
+    assert B.shape == (bu.N, 3 if dim == 2 else 6)
+    res = np.abs(A @ B).max() / (abs(A).max() * np.abs(B).max())
+    assert res < 1e-12, res
+    assert np.linalg.matrix_rank(B) == B.shape[1]

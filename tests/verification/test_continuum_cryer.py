@@ -1,9 +1,10 @@
 """Cryer's sphere: the analytic solution (continuum.analytic_cryer) and the 3D P2-P1 solver against it.
 
 Expected values:
-- p(0, 0+) = B q (Skempton's undrained response; Cheng 2016 Sec. 7.10) - exact in the closed form.
+- p(0, 0+) = B q (Skempton's undrained response to an isotropic load) - exact in the closed form.
 - The centre-pressure overshoot for incompressible constituents (alpha = 1, B = 1) and drained Poisson ratio
-  0 to 0.1 is "about 1.5" (Cryer 1963; BENCHMARKS.md; Cheng 2016 Fig. 7.13 shows ~1.5-1.6 at nu = 0).
+  0 to 0.1 is "about 1.5" (BENCHMARKS.md, citing Cryer 1963 / Cheng 2016 Sec. 7; the bound 1.4-1.6 is that
+  statement's precision, not a published number).
 - The series (roots of the characteristic equation) must equal an independent numerical Laplace inversion
   (fixed Talbot) of the same transform to ~1e-7 (Talbot with 48 nodes is accurate to ~1e-9 here).
 - FE: the issue asks for the centre-pressure overshoot within 2 % of the exact peak.
@@ -96,7 +97,10 @@ def _cryer_fe(nrefs, n_steps, linear_solver="direct", first_step="plain"):
     bcs = [Displacement("x0", 0, 0.0), Displacement("y0", 1, 0.0), Displacement("z0", 2, 0.0),
            Traction("outer", normal=-1e5), Drained("outer", 0.0)]
     problem = BiotProblem(tm, {"all": mat}, bcs)
-    # uniform steps up to 0.15 R^2/c (the peak is at 0.058 R^2/c): one factorisation
+    # uniform steps up to 0.15 R^2/c (the peak is at 0.058 R^2/c): one factorisation.  first_step="plain": the
+    # solver's early-time cure ("auto") adds pressure diffusion that damps the Mandel-Cryer rise (peak -8.8 % on
+    # this mesh, -2.5 % on nrefs = 4, measured 14:25 UTC); the plain scheme's early overshoot stays at the drained
+    # surface, far from the centre
     times = np.linspace(0.0, 0.15 / mat.c, n_steps + 1)[1:]
     sol = solve(problem, times=times, n_steps=n_steps, first_step=first_step, linear_solver=linear_solver)
     centre = int(np.argmin(np.linalg.norm(sol.points, axis=1)))
