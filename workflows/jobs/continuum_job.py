@@ -380,10 +380,18 @@ def _analytic(ctx, sol, info, problem, cfg):
                 if k in vb:
                     store.put(f"/continuum/volume_balance/{k}", vb[k],
                               unit="s" if k in ("t", "dt") else "m^3 (per m thickness in 2D)")
-            err = float(np.max(np.abs(vb["residual_rel"])))
-            store.check("layered_volume_balance_rel", err, tol, err <= tol,
-                        "worst step of |storage rate - boundary inflow| / max(|storage rate|, |inflow|) "
-                        "(continuum.timestepping volume balance)")
+            step = float(np.max(np.abs(vb["residual_rel"])))
+            if "cumulative_relative" in vb:
+                store.put("/continuum/volume_balance/cumulative_relative", vb["cumulative_relative"])
+                # the closure issue 2 asks for (same measure as tests/verification/test_continuum_hardcases.py):
+                # |storage change - volume in through the boundaries| summed over the run / total volume moved
+                err = float(np.max(vb["cumulative_relative"]))
+                store.check("layered_volume_balance_rel", err, tol, err <= tol,
+                            "max over time of |sum of (storage change - boundary inflow)| / total volume moved; "
+                            f"worst single step relative to the largest step volume: {step:.3g}")
+            else:
+                store.check("layered_volume_balance_rel", step, tol, step <= tol,
+                            "worst step of |storage change - boundary inflow| / largest step volume")
         # physical bounds (maximum principle of 1D consolidation: the pressure never exceeds its undrained value
         # eta_i q, eta = alpha M / (lam + 2G + alpha^2 M), and never goes negative); issue 2 asks 2 %
         p0 = max(m.loading_efficiency for m in problem.materials.values()) * q
