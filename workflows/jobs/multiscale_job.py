@@ -1,0 +1,896 @@
+"""Jobs ``multiscale``, ``crosscheck`` and ``cost-accuracy``: grains -> Biot parameters -> continuum column,
+cross-checked against the grain-scale consolidation of the same column (issue 8).
+
+Stages (each checkpointed, so ``run --resume OUT`` continues after the last finished one):
+
+1. ``packing``: a seeded, compacted packing in a walled box (``fluid_job.dense_packing``).
+2. ``parameters``: measured on that packing the way the grain-scale consolidation scene measures them
+   (``fluid_job.run_consolidation``): the oedometric (constrained) modulus ``E_oed = q / (dH/H)`` from a drained
+   (dry) load step of the same load; the permeability ``k`` from a steady Darcy solve on the pore network along y;
+   porosity ``phi`` and ``M = Kf / phi`` (rigid grains: ``alpha = 1``).  In plane strain ``E_oed = lambda + 2G``;
+   the column is laterally confined, so only ``E_oed`` enters: we take ``G = E_oed / 4``, ``K2D = lambda + G =
+   3 E_oed / 4``.  Optional extra seeds (``[multiscale] spread_seeds``) give the parameters' spread (sample std)
+   through ``workflows.ensemble.run_ensemble`` (local pool, or Dask with ``--scheduler``); the continuum runs on
+   the packing's own values (the same packing as the grain-scale column).
+3. ``continuum``: a P2-P1 column of the box height ``H_box`` (laterally confined, load ``q`` on a drained top).
+   The grain column's drained boundary is the centroid layer of the top pores, at height ``H`` (< ``H_box``), so
+   the continuum column has two layers: the bulk ``[0, H]`` and a drained cap ``[H, H_box]`` (same stiffness,
+   ``cap_permeability_factor`` times more permeable).  c = (k/mu) / (1/E_oed + 1/M), Tv = c t / H^2.
+4. ``grainscale``: the same packing with the pore fluid, the top pores drained, the load stepped on the top wall
+   (load-controlled servo, ``fluid_job._load_top``); settlement of the top wall and area-weighted pore pressure in
+   horizontal slabs at the profile times.
+
+The cross-check (``workflows.crosscheck``): settlement within ``tolerance`` of the final settlement at every
+time with Tv >= 0.02, slab pressures within ``tolerance`` of the load (issue 8: 2 %).
+
+``cost-accuracy`` runs the same column for a list of knob settings (pressure update interval of the grain-scale
+fluid, continuum cells along the column and step growth) and records each one's cross-check errors and wall
+time, against a reference (the first setting).
+
+``layered-seafloor``: a coarse and a fine packing, each measured as in stage 2, give the materials of the regions
+``coarse`` / ``fine`` of the shipped gmsh mesh ``workflows/scenes/layered-seafloor.msh`` (``write_seafloor_mesh``
+regenerates it); a gas overpressure at the base (drained top) or a sedimentation load growing on the top; fields to
+``OUT/continuum.xdmf``; check: the late-time pressure against the steady flow through the layers in series.
+
+Resume is exact because the grain-scale pressure solve of the shipped scenes is ``direct``: the ``lu-pcg`` solver
+is not bit-reproducible from run to run (~1e-6 relative in the settlement), so with it a resumed run agrees only to
+that level.
+
+Writes ``/multiscale`` (attrs: parameters and their ``*_std``, H_m, H_box_m, c_m2_s, Tc_s, s_final_m, stage wall
+times), ``/multiscale/settlement_difference``, ``/multiscale/pressure_difference``, ``/grainscale/consolidation/...``,
+``/continuum/...`` (the results.h5 contract, plus ``settlement_m``), ``/checks/crosscheck_settlement`` and
+``/checks/crosscheck_pressure``, ``OUT/continuum.xdmf``.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+
+from workflows.jobs.fluid_job import FLUID, PACKING
+from workflows.schema import Key, Section
+
+log = logging.getLogger(__name__)
+
+MULTI = Section("multiscale", [
+    Key("load_pa", "float", 2e4, "step load on the top of the column", unit="Pa", lo=0.0, lo_open=True),
+    Key("t_end_tc", "float", 1.0, "duration in units of H^2 / c", lo=0.0, lo_open=True),
+    Key("max_steps", "int", 60000, "cap on grain-scale DEM steps", lo=100),
+    Key("records", "int", 400, "grain-scale settlement records over the run", lo=10, hi=100000),
+    Key("profile_tv", "floats", [0.05, 0.1, 0.2, 0.5, 1.0], "times of the pressure profiles (Tv = c t/H^2)",
+        lo=0.0, lo_open=True),
+    Key("slabs", "int", 6, "horizontal slabs of the grain-scale pressure profile", lo=2, hi=200),
+    Key("spread_seeds", "ints", [], "extra packing seeds for the parameters' spread (std); [] = none", lo=0),
+    Key("tolerance", "float", 0.02, "cross-check tolerance (fraction of s_final, of the load)", lo=0.0,
+        lo_open=True),
+    Key("tv_min", "float", 0.02, "settlement compared for Tv >= this", lo=0.0),
+    Key("parameters", "str", "column", "which parameters feed the continuum: 'column' (measured on the column's "
+        "packing: load step + Darcy) or 'rve' (small-strain RVE tests on periodic packings, K + G and k_yy)",
+        choices=("column", "rve")),
+    Key("rve_strain", "float", 1e-4, "RVE strain amplitude (the second is twice it); ~1 % of p/kn", lo=0.0,
+        lo_open=True, hi=0.05),
+    Key("packing_file", "str", "", "'' = generate from [packing]; else your packing: an HDF5 file in the "
+        "grainscale.io layout (/packing/pos, radius, box), compacted in a walled box to [packing] "
+        "compaction_stress_pa (relative paths: beside the scene file)"),
+], doc="grains -> parameters -> continuum column vs grain-scale column")
+
+CONT = Section("continuum", [
+    Key("ny", "int", 80, "cells along the bulk of the column", lo=2, hi=4096),
+    Key("nx", "int", 2, "cells across", lo=1, hi=64),
+    Key("cap_cells", "int", 2, "cells across the drained cap", lo=1, hi=64),
+    Key("cap_permeability_factor", "float", 100.0, "cap permeability / bulk permeability", lo=1.0),
+    Key("n_out", "int", 120, "geometric output times (plus the profile times)", lo=10, hi=5000),
+    Key("scheme", "str", "bdf2", "time scheme", choices=("bdf2", "backward-euler")),
+    Key("growth", "float", 1.2, "step growth", lo=1.0, hi=2.3),
+], doc="the continuum column (P2-P1, scikit-fem)")
+
+COST = Section("cost_accuracy", [
+    Key("pressure_every", "ints", [1, 2, 4], "grain-scale pressure solve every n DEM steps", lo=1),
+    Key("continuum_ny", "ints", [80, 20, 5], "continuum cells along the column", lo=2),
+    Key("continuum_growth", "floats", [1.2, 1.6, 2.2], "continuum step growth", lo=1.0, hi=2.3),
+], doc="knobs swept by the cost-accuracy study (the first of each list is the reference)")
+
+
+# ------------------------------------------------------------------------------------------------ helpers
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}/{k}" if prefix else str(k)
+        if isinstance(v, dict):
+            out.update(_flat(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+def restore_packing(state: dict, packing: dict):
+    """A Simulation rebuilt from a packing's ``state_dict`` (nested or flat): the same classes and settings as
+    ``fluid_job.dense_packing``, so every stage starts from an identical state whether or not the run resumed."""
+    from grainscale.contacts import ContactModel
+    from grainscale.integrate import LocalDamping
+    from grainscale.simulation import Simulation
+    from grainscale.state import Grains, Walls
+
+    # copies: Simulation.load_state_dict keeps contiguous arrays as they are, and the run would mutate the
+    # caller's (checkpointed) packing state in place
+    st = {k: (np.array(v, copy=True) if isinstance(v, np.ndarray) else v) for k, v in _flat(state).items()}
+    gd = {k[7:]: np.asarray(v) for k, v in st.items() if k.startswith("grains/")}
+    wd = {k[6:]: v for k, v in st.items() if k.startswith("walls/")}
+    g = Grains.from_state_dict(gd)
+    w = Walls.from_state_dict(wd)
+    model = ContactModel(kn=packing["normal_stiffness_n_per_m"], friction=packing["friction"])
+    sim = Simulation(g, w, model, gravity=(0.0, 0.0), damping=LocalDamping(0.7))
+    sim.load_state_dict(st)
+    sim._forces_valid = False
+    return sim
+
+
+def make_packing(packing: dict, seed: int) -> dict:
+    from workflows.jobs.fluid_job import dense_packing
+
+    return dense_packing(**packing, seed=seed).state_dict()
+
+
+def measure_parameters(pstate: dict, packing: dict, fluid: dict, load_pa: float) -> dict:
+    """E_oed (dry load step), k (Darcy along y), phi, M = Kf/phi, H (base to the drained top-pore centroid layer),
+    H_box and the fluid-coupled DEM step, on the packing ``pstate`` (as ``fluid_job.run_consolidation``)."""
+    from workflows.jobs.fluid_job import _load_top, add_fluid, network_permeability
+
+    sim = restore_packing(pstate, packing)
+    wl = sim.boundary
+    base = packing["compaction_stress_pa"]
+    H0 = wl.height
+    prev = None
+    for _ in range(60):
+        _load_top(sim, base + load_pa, None, 1000)
+        s_now = H0 - wl.height
+        if prev is not None and abs(s_now - prev) <= 2e-3 * abs(s_now):
+            break
+        prev = s_now
+    E_oed = load_pa / ((H0 - wl.height) / H0)
+    sim = restore_packing(pstate, packing)
+    wl = sim.boundary
+    fl = add_fluid(sim, fluid, boundary={"y_max": "drained"}, drained_pressure={"y_max": 0.0})
+    k, _, _ = network_permeability(fl, axis=1)
+    phi = float(fl.geo.area.sum() / wl.area)
+    top = fl.fixed
+    H = float(np.average(fl.geo.centroids()[top, 1], weights=fl.geo.area[top]) - wl.pos[2])
+    return dict(E_oed_pa=float(E_oed), permeability_m2=float(k), porosity=phi, M_pa=float(fl.kf / phi),
+                alpha=1.0, H_m=H, H_box_m=float(wl.pos[3] - wl.pos[2]), W_m=float(wl.width), dt_s=float(sim.dt),
+                viscosity_pa_s=float(fl.mu))
+
+
+def _spread_sample(packing, fluid, load_pa, seed):
+    """One extra seed's parameters (a top-level function: picklable for the process pool and Dask)."""
+    return measure_parameters(make_packing(packing, seed), packing, fluid, load_pa)
+
+
+def derived(par: dict) -> dict:
+    """c, Tc = H^2/c, s_final = q H_box / E_oed, B = M/(M + E_oed) of the measured parameters."""
+    E, M = par["E_oed_pa"], par["M_pa"]
+    c = (par["permeability_m2"] / par["viscosity_pa_s"]) / (1.0 / E + 1.0 / M)
+    return dict(c_m2_s=c, Tc_s=par["H_m"] ** 2 / c, B=M / (M + E))
+
+
+def schedule(par: dict, cfg: dict) -> dict:
+    """The grain-scale step count, record interval and the steps of the pressure profiles."""
+    d = derived(par)
+    dt = par["dt_s"]
+    n = int(min(cfg["max_steps"], int(math.ceil(cfg["t_end_tc"] * d["Tc_s"] / dt))))
+    every = max(1, n // cfg["records"])
+    prof_steps = sorted({min(n - 1, max(0, int(math.ceil(tv * d["Tc_s"] / dt)) - 1)) for tv in cfg["profile_tv"]})
+    return dict(n=n, every=every, profile_steps=np.asarray(prof_steps, np.int64),
+                profile_times=(np.asarray(prof_steps, float) + 1.0) * dt, t_end=n * dt)
+
+
+def continuum_column(par: dict, load_pa: float, cfg: dict, ny=None, growth=None, times=None):
+    """Solve the two-layer continuum column (bulk + drained cap) on the measured parameters."""
+    from continuum import BiotMaterial, BiotProblem, Displacement, Drained, Traction, meshes
+    from continuum.timestepping import solve
+
+    E = par["E_oed_pa"]
+    G = E / 4.0
+    mk = dict(K=E - G, G=G, alpha=par["alpha"], M=par["M_pa"], viscosity=par["viscosity_pa_s"], dim=2)
+    bulk = BiotMaterial.from_moduli(permeability=par["permeability_m2"], **mk)
+    cap = BiotMaterial.from_moduli(permeability=par["permeability_m2"] * cfg["cap_permeability_factor"], **mk)
+    H, Hb = par["H_m"], par["H_box_m"]
+    mesh = meshes.layered_bed(par["W_m"], [H, Hb - H], nx=cfg["nx"], ny_per_layer=[ny or cfg["ny"],
+                                                                                       cfg["cap_cells"]])
+    bcs = [Displacement("bottom", 1, 0.0), Displacement("left", 0, 0.0), Displacement("right", 0, 0.0),
+           Traction("top", normal=-load_pa), Drained("top", 0.0)]
+    problem = BiotProblem(mesh, materials={"layer0": bulk, "layer1": cap}, bcs=bcs)
+    d = derived(par)
+    sol = solve(problem, times, scheme=cfg["scheme"], growth=growth or cfg["growth"], dt_max=0.02 * d["Tc_s"])
+    top = np.isclose(sol.points[:, 1], Hb)
+    settle = -np.asarray(sol.displacement)[:, top, 1].mean(axis=1)
+    s_final = load_pa * (H + (Hb - H)) / (bulk.lam + 2 * bulk.G)
+    return problem, sol, settle, s_final
+
+
+def continuum_times(par: dict, sch: dict, cfg: dict) -> np.ndarray:
+    d = derived(par)
+    t_end = sch["t_end"] * (1 + 1e-6)
+    geo = np.geomspace(min(1e-4 * d["Tc_s"], sch["profile_times"][0] / 2), t_end, cfg["n_out"])
+    return np.unique(np.concatenate([[0.0], geo, sch["profile_times"]]))
+
+
+def slab_edges(par: dict, slabs: int) -> np.ndarray:
+    return np.linspace(0.0, par["H_m"], slabs + 1)
+
+
+def grain_column(pstate: dict, packing: dict, fluid: dict, load_pa: float, par: dict, sch: dict, slabs: int,
+                 tick=None) -> dict:
+    """The grain-scale consolidation: settlement every ``every`` steps, slab pressures at the profile steps."""
+    from workflows.jobs.fluid_job import _load_top, add_fluid
+
+    sim = restore_packing(pstate, packing)
+    wl = sim.boundary
+    fl = add_fluid(sim, fluid, boundary={"y_max": "drained"}, drained_pressure={"y_max": 0.0})
+    y0, yb = float(wl.pos[3]), float(wl.pos[2])
+    edges = slab_edges(par, slabs) + yb
+    rec = {"t": [], "settle": []}
+    prof, prof_t = [], []
+    want = set(int(s) for s in sch["profile_steps"])
+    t0 = sim.time
+    n, every = sch["n"], sch["every"]
+    counter = {"s": 0}
+    tick_every = max(1, n // 50)
+
+    def cb():
+        s = counter["s"]
+        counter["s"] += 1
+        if s % every == 0:
+            rec["t"].append(sim.time - t0)
+            rec["settle"].append(y0 - wl.pos[3])
+        if s in want:
+            c = fl.geo.centroids()[:, 1]
+            which = np.searchsorted(edges, c) - 1
+            ok = (which >= 0) & (which < slabs)
+            w = fl.geo.area[ok]
+            num = np.bincount(which[ok], weights=w * fl.p[ok], minlength=slabs)
+            den = np.bincount(which[ok], weights=w, minlength=slabs)
+            if np.any(den <= 0):
+                raise ValueError(f"[multiscale] slabs = {slabs}: a slab of the {par['H_m']:.4g} m column holds no "
+                                 f"pore; expected fewer slabs (each at least a pore layer, ~2 grain radii thick)")
+            prof.append(num / den)
+            prof_t.append(sim.time - t0)
+        if tick is not None and s % tick_every == 0:
+            tick()
+
+    _load_top(sim, packing["compaction_stress_pa"] + load_pa, cb, n, every=1)
+    if not np.all(np.isfinite(rec["settle"])):
+        from grainscale.errors import InstabilityError
+
+        raise InstabilityError("grain-scale column: settlement is not finite (the fluid-coupled step is unstable)")
+    return dict(time_s=np.asarray(rec["t"]), settlement_m=np.asarray(rec["settle"]),
+                profile_time_s=np.asarray(prof_t), pressure_profiles_pa=np.asarray(prof),
+                slab_centre_m=0.5 * (edges[1:] + edges[:-1]) - yb, n_rebuilds=float(fl.n_rebuilds),
+                steps=float(n), dt_s=float(sim.dt))
+
+
+def compare(grain: dict, t_c, settle_c, sol_p_at, par: dict, s_final: float, load: float, tol: float, tv_min: float):
+    """Both cross-checks; ``sol_p_at(t_index_list, y)`` gives continuum slab pressures."""
+    from workflows.crosscheck import pressure_error, settlement_error
+
+    d = derived(par)
+    cs = settlement_error(grain["time_s"], grain["settlement_m"], t_c, settle_c, s_final, d["c_m2_s"], par["H_m"],
+                          tv_min=tv_min, tolerance=tol)
+    pc = sol_p_at(grain["profile_time_s"], grain["slab_centre_m"])
+    cp = pressure_error(grain["pressure_profiles_pa"], pc, load, tolerance=tol)
+    return cs, cp, pc
+
+
+def _p_at(sol, W):
+    times = np.asarray(sol.times)
+
+    def at(tp, y):
+        out = []
+        for t in tp:
+            i = int(np.argmin(np.abs(times - t)))
+            x = np.column_stack([np.full(len(y), 0.5 * W), y])
+            out.append(np.asarray(sol.pressure_at(x, i), float))
+        return np.asarray(out)
+    return at
+
+
+# ---------------------------------------------------------------------------------------------- the job
+def _stage(ctx, state, name, fn):
+    """Run stage ``name`` unless the checkpoint already holds it; checkpoint after it."""
+    if name in state:
+        log.info("multiscale: stage %s restored from the checkpoint", name)
+        return state[name]
+    t0 = time.perf_counter()
+    state[name] = fn()
+    state.setdefault("wall", {})[name] = time.perf_counter() - t0
+    ctx.checkpoint_save(state)
+    return state[name]
+
+
+def stage_packing(ctx):
+    f = ctx.scene["multiscale"].get("packing_file", "")
+    if f:
+        return packing_from_file(_scene_file_path(ctx, f), ctx.scene["packing"])
+    return make_packing(ctx.scene["packing"], ctx.seed)
+
+
+def packing_from_file(path, packing: dict) -> dict:
+    """A user's packing (grainscale.io HDF5) in a walled box around its ``box``, compacted like
+    ``fluid_job.dense_packing`` (servo walls to the compaction stress, relaxed, at rest)."""
+    from grainscale.contacts import ContactModel
+    from grainscale.integrate import LocalDamping
+    from grainscale.io import load_packing
+    from grainscale.packing import compact
+    from grainscale.simulation import Simulation
+    from grainscale.state import Grains, Walls
+
+    if not path.exists():
+        raise ValueError(f"[multiscale] packing_file = {str(path)!r}: no such file; expected an HDF5 packing "
+                         f"(grainscale.io.save_packing)")
+    pk = load_packing(path)
+    g = Grains.create(pk.pos, pk.radius, density=packing["density_kg_m3"])
+    w = Walls.box(*np.asarray(pk.box, float))
+    sim = Simulation(g, w, ContactModel(kn=packing["normal_stiffness_n_per_m"], friction=packing["friction"]),
+                     gravity=(0.0, 0.0), damping=LocalDamping(0.7))
+    w.max_speed = 0.05 * float(np.mean(pk.radius)) / sim.dt
+    compact(sim, packing["compaction_stress_pa"])
+    for k in range(4):
+        w.set_velocity(k, 0.0)
+    for _ in range(20):
+        sim.step(200)
+        if sim.unbalanced_force_ratio() < 1e-3:
+            break
+    sim.grains.vel[:] = 0.0
+    sim.grains.omega[:] = 0.0
+    return sim.state_dict()
+
+
+def stage_parameters(ctx, pstate):
+    s = ctx.scene
+    m = s["multiscale"]
+    par = measure_parameters(pstate, s["packing"], s["fluid"], m["load_pa"])
+    seeds = [ctx.seed + 1 + int(x) for x in m["spread_seeds"]]
+    if seeds:
+        from workflows.ensemble import run_ensemble
+
+        tasks = [dict(packing=s["packing"], fluid=s["fluid"], load_pa=m["load_pa"], seed=sd) for sd in seeds]
+        extra = run_ensemble(_spread_sample, tasks, scheduler=ctx.scheduler, progress=ctx.progress)
+        for key in ("E_oed_pa", "permeability_m2", "porosity", "M_pa"):
+            vals = np.array([par[key]] + [e[key] for e in extra])
+            par[key + "_std"] = float(vals.std(ddof=1))
+            par[key + "_mean_seeds"] = float(vals.mean())
+        par["n_seeds"] = float(1 + len(seeds))
+    else:
+        for key in ("E_oed_pa", "permeability_m2", "porosity", "M_pa"):
+            par[key + "_std"] = -1.0
+        par["n_seeds"] = 1.0
+    return par
+
+
+def _rve_task(**kw):
+    from upscaling.ensemble import rve_sample
+
+    r = rve_sample(**kw)
+    v = r["values"]
+    return {"K_pa": float(np.mean(v["K"])), "G_pa": float(np.mean(v["G"])), "k_m2": float(np.mean(v["k"])),
+            "warnings": len(r["warnings"])}
+
+
+def stage_rve(ctx):
+    """RVE tests (upscaling: drained K, G and the Darcy k) on periodic packings with the column's grain and
+    contact settings, one per seed (the column's seed plus ``spread_seeds``): mean and sample std."""
+    from workflows.ensemble import run_ensemble
+
+    s = ctx.scene
+    pk, m, fl = s["packing"], s["multiscale"], s["fluid"]
+    seeds = [ctx.seed] + [ctx.seed + 1 + int(x) for x in m["spread_seeds"]]
+    a = m["rve_strain"]
+    tasks = [dict(n_grains=int(pk["grains"]), seed=int(sd),
+                  packing={"radius": pk["radius_m"], "polydispersity": pk["polydispersity"],
+                           "confining_pa": pk["compaction_stress_pa"]},
+                  settings={"kn": pk["normal_stiffness_n_per_m"], "friction": pk["friction"],
+                            "density": pk["density_kg_m3"], "amplitudes": (a, 2 * a)},
+                  tests=["K", "G", "k"], fluid={"residual_aperture": fl["residual_aperture_m"] or 1e-3 * pk["radius_m"]},
+                  viscosity=fl["viscosity_pa_s"]) for sd in seeds]
+    out = run_ensemble(_rve_task, tasks, scheduler=ctx.scheduler, progress=ctx.progress)
+    res = {}
+    for key in ("K_pa", "G_pa", "k_m2"):
+        v = np.array([o[key] for o in out])
+        res[key] = float(v.mean())
+        res[key + "_std"] = float(v.std(ddof=1)) if len(v) > 1 else -1.0
+    c = np.array([o["K_pa"] + o["G_pa"] for o in out])
+    res["constrained_pa"] = float(c.mean())
+    res["constrained_pa_std"] = float(c.std(ddof=1)) if len(c) > 1 else -1.0
+    res["n_samples"] = float(len(out))
+    res["linear_warnings"] = float(sum(o["warnings"] for o in out))
+    return res
+
+
+def feed(par: dict, rve: dict, which: str) -> dict:
+    """The parameters the continuum runs on: the column's, or the RVE's constrained modulus and k_yy."""
+    if which == "rve":
+        return dict(par, E_oed_pa=rve["constrained_pa"], permeability_m2=rve["k_m2"])
+    return par
+
+
+def stage_continuum(ctx, used, par):
+    """The continuum column on the parameters ``used``, output at the grain column's times (``par``)."""
+    s = ctx.scene
+    m, cfg = s["multiscale"], s["continuum"]
+    sch = schedule(par, m)
+    times = continuum_times(par, sch, cfg)
+    problem, sol, settle, s_final = continuum_column(used, m["load_pa"], cfg, times=times)
+    slab_y = 0.5 * (slab_edges(par, m["slabs"])[1:] + slab_edges(par, m["slabs"])[:-1])
+    p_prof = _p_at(sol, par["W_m"])(sch["profile_times"], slab_y)
+    return dict(time_s=np.asarray(sol.times, float), points=np.asarray(sol.points, float),
+                pressure=np.asarray(sol.pressure, float), displacement=np.asarray(sol.displacement, float),
+                cells=np.asarray(problem.mesh.mesh.t.T, np.int64), settlement_m=settle, s_final_m=float(s_final),
+                profile_time_s=sch["profile_times"], profile_pressure_pa=p_prof,
+                n_steps=float(sol.stats.get("n_steps", -1)), solve_wall_s=float(sol.stats.get("wall_s", -1)))
+
+
+def stage_grainscale(ctx, pstate, par):
+    s = ctx.scene
+    m = s["multiscale"]
+    sch = schedule(par, m)
+    bar = ctx.progress(range(52), total=52, desc="grain-scale column")
+
+    def tick():
+        try:
+            next(bar)
+        except StopIteration:
+            pass
+    return grain_column(pstate, s["packing"], s["fluid"], m["load_pa"], par, sch, m["slabs"], tick=tick)
+
+
+def run(ctx) -> None:
+    s = ctx.scene
+    m = s["multiscale"]
+    state = ctx.checkpoint_load() or {}
+    steps = ctx.progress(range(5), total=5, desc="multiscale stages")
+    pstate = _stage(ctx, state, "packing", lambda: stage_packing(ctx))
+    next(steps, None)
+    par = _stage(ctx, state, "parameters", lambda: stage_parameters(ctx, pstate))
+    par = {k: float(v) for k, v in par.items()}
+    next(steps, None)
+    rve = {k: float(v) for k, v in _stage(ctx, state, "rve", lambda: stage_rve(ctx)).items()}
+    used = feed(par, rve, m["parameters"])
+    next(steps, None)
+    cont = _stage(ctx, state, "continuum", lambda: stage_continuum(ctx, used, par))
+    next(steps, None)
+    grain = _stage(ctx, state, "grainscale", lambda: stage_grainscale(ctx, pstate, par))
+    next(steps, None)
+    wall = {k: float(v) for k, v in state.get("wall", {}).items()}
+    write_results(ctx, par, cont, grain, wall, rve, used)
+
+
+def write_results(ctx, par, cont, grain, wall, rve=None, used=None):
+    from workflows.crosscheck import pressure_error, settlement_error
+
+    s = ctx.scene
+    m = s["multiscale"]
+    res = ctx.results
+    d = derived(par)      # Tv of the grain column (its measured c), whichever parameters fed the continuum
+    tol, load = m["tolerance"], m["load_pa"]
+    if rve is not None:
+        res.attrs("/multiscale/rve", **rve, source="upscaling.ensemble.rve_sample: periodic packings, tests K, G, k")
+        res.attrs("/multiscale/used", **(used or par), parameters=m["parameters"])
+    cs = settlement_error(grain["time_s"], grain["settlement_m"], cont["time_s"], cont["settlement_m"],
+                          float(cont["s_final_m"]), d["c_m2_s"], par["H_m"], tv_min=m["tv_min"], tolerance=tol)
+    cp = pressure_error(grain["pressure_profiles_pa"], cont["profile_pressure_pa"], load, tolerance=tol)
+    res.attrs("/multiscale", **par, **d, s_final_m=float(cont["s_final_m"]), load_pa=load, tolerance=tol,
+              tv_min=m["tv_min"], **{f"wall_{k}_s": v for k, v in wall.items()},
+              parameter_source="measured on the packing (oedometric load step + Darcy solve)")
+    res.put("/multiscale/settlement_difference", cs.difference, unit="-", selected=cs.selected.astype(np.int8),
+            doc="(s_grain - s_continuum) / s_final at /grainscale/consolidation/time_s")
+    res.put("/multiscale/pressure_difference", cp.difference, unit="-",
+            doc="(p_grain - p_continuum) / q at the profile times (rows) and slabs (columns)")
+    res.put("/multiscale/pressure_difference_max", np.max(np.abs(cp.difference), axis=1), unit="-",
+            doc="max over slabs of |p_grain - p_continuum| / q per profile time")
+    res.put("/multiscale/tv", d["c_m2_s"] * np.asarray(grain["time_s"]) / par["H_m"] ** 2, unit="-")
+    for k in ("time_s", "settlement_m", "profile_time_s", "pressure_profiles_pa", "slab_centre_m"):
+        res.put(f"/grainscale/consolidation/{k}", np.asarray(grain[k], float))
+    res.attrs("/grainscale/consolidation", n_rebuilds=float(grain["n_rebuilds"]), steps=float(grain["steps"]),
+              dt_s=float(grain["dt_s"]))
+    res.put("/continuum/time_s", cont["time_s"], unit="s")
+    res.put("/continuum/points", cont["points"], unit="m")
+    res.put("/continuum/pressure", cont["pressure"], unit="Pa")
+    res.put("/continuum/displacement", cont["displacement"], unit="m")
+    res.put("/continuum/cells", cont["cells"], cell_type="triangle")
+    res.put("/continuum/settlement_m", cont["settlement_m"], unit="m")
+    res.put("/continuum/profile_time_s", cont["profile_time_s"], unit="s")
+    res.put("/continuum/profile_pressure_pa", cont["profile_pressure_pa"], unit="Pa")
+    res.attrs("/continuum", n_steps=float(cont["n_steps"]), solve_wall_s=float(cont["solve_wall_s"]),
+              problem="multiscale column (bulk + drained cap)")
+    u = used or par
+    E = u["E_oed_pa"]
+    G = E / 4.0
+    for region, kf in (("layer0", 1.0), ("layer1", s["continuum"]["cap_permeability_factor"])):
+        res.attrs(f"/continuum/material/{region}", K_pa=E - G, G_pa=G, lambda_pa=E - 2 * G, alpha=u["alpha"],
+                  M_pa=u["M_pa"], permeability_m2=u["permeability_m2"] * kf,
+                  viscosity_pa_s=u["viscosity_pa_s"])
+    for c in (cs, cp):
+        res.check(c.name, c.value, c.tolerance, c.passed, c.detail)
+    _xdmf(ctx, cont)
+    res.flush()
+
+
+def _xdmf(ctx, cont):
+    pts = np.hstack([cont["points"], np.zeros((len(cont["points"]), 1))])
+    with ctx.xdmf("continuum") as w:
+        w.write_points_cells(pts, [("triangle", cont["cells"])])
+        for i, t in enumerate(cont["time_s"]):
+            u = np.hstack([cont["displacement"][i], np.zeros((len(pts), 1))])
+            w.write_data(float(t), point_data={"pressure": cont["pressure"][i], "displacement": u})
+
+
+# ---------------------------------------------------------------------------------------------- cost-accuracy
+def run_cost(ctx) -> None:
+    """Knob sweep: each knob varied alone from the reference; error = the cross-check errors of that run and
+    its change against the reference; cost = that stage's wall time."""
+    s = ctx.scene
+    m, cfg, ca = s["multiscale"], s["continuum"], s["cost_accuracy"]
+    state = ctx.checkpoint_load() or {}
+    pstate = _stage(ctx, state, "packing", lambda: stage_packing(ctx))
+    par = {k: float(v) for k, v in _stage(ctx, state, "parameters", lambda: stage_parameters(ctx, pstate)).items()}
+    sch = schedule(par, m)
+    tol, load = m["tolerance"], m["load_pa"]
+    rows = []   # knob id, value, wall s, settlement err, pressure err
+    grains = {}
+    for pe in ctx.progress(ca["pressure_every"], desc="grain-scale knob"):
+        key = f"grain_pe{pe}"
+        fluid = dict(s["fluid"], pressure_every=int(pe))
+        def fn(fluid=fluid):
+            from grainscale.errors import InstabilityError
+
+            t0 = time.perf_counter()
+            try:
+                g = grain_column(pstate, s["packing"], fluid, load, par, sch, m["slabs"])
+            except InstabilityError as exc:    # a knob setting past the coupling's stability: recorded, not fatal
+                log.warning("cost-accuracy: pressure_every = %d went unstable: %s", pe, exc)
+                return {"unstable": 1.0, "wall": time.perf_counter() - t0}
+            g["wall"] = time.perf_counter() - t0
+            return g
+        grains[pe] = _stage(ctx, state, key, fn)
+    ref_g = grains[ca["pressure_every"][0]]
+    if "unstable" in ref_g:
+        raise ValueError(f"[cost_accuracy] pressure_every = {ca['pressure_every'][0]}: the reference setting went "
+                         "unstable; expected a stable first value (1)")
+    times = continuum_times(par, sch, cfg)
+    conts = {}
+    for knob, vals in (("ny", ca["continuum_ny"]), ("growth", ca["continuum_growth"])):
+        for v in ctx.progress(vals, desc=f"continuum {knob}"):
+            t0 = time.perf_counter()
+            kw = {"ny": int(v)} if knob == "ny" else {"growth": float(v)}
+            _, sol, settle, s_final = continuum_column(par, load, cfg, times=times, **kw)
+            wall = time.perf_counter() - t0
+            conts[(knob, v)] = (sol, settle, s_final, wall)
+    ref_sol, ref_settle, ref_sf, _ = conts[("ny", ca["continuum_ny"][0])]
+    for pe, g in grains.items():
+        if "unstable" in g:
+            rows.append([0, pe, float(g["wall"]), -1.0, -1.0])    # -1: unstable (no error to measure)
+            continue
+        cs, cp, _ = compare(g, ref_sol.times, ref_settle, _p_at(ref_sol, par["W_m"]), par, ref_sf, load, tol,
+                            m["tv_min"])
+        rows.append([0, pe, float(g["wall"]), cs.value, cp.value])
+    for (knob, v), (sol, settle, sf, wall) in conts.items():
+        cs, cp, _ = compare(ref_g, sol.times, settle, _p_at(sol, par["W_m"]), par, sf, load, tol, m["tv_min"])
+        rows.append([1 if knob == "ny" else 2, v, wall, cs.value, cp.value])
+    arr = np.array(rows, float)
+    ctx.results.put("/cost_accuracy/runs", arr, columns="knob (0 pressure_every, 1 continuum ny, 2 continuum "
+                    "growth), value, wall s, settlement err, pressure err")
+    # the error each knob adds to the cross-check, against the reference setting, per second saved
+    ctx.results.attrs("/multiscale", **par, **derived(par))
+    for k, name in ((0, "pressure_every"), (1, "continuum_ny"), (2, "continuum_growth")):
+        sub = arr[arr[:, 0] == k]
+        ref = sub[0]
+        dse = np.where(sub[:, 3] >= 0, np.abs(sub[:, 3] - ref[3]), -1.0)
+        dpe = np.where(sub[:, 4] >= 0, np.abs(sub[:, 4] - ref[4]), -1.0)
+        ctx.results.put(f"/cost_accuracy/{name}", np.column_stack([sub[:, 1], sub[:, 2], dse, dpe]),
+                        columns="value, wall s, |d settlement err|, |d pressure err| vs the reference (-1: unstable)")
+    ref_cs = arr[0, 3]
+    ctx.results.check("cost_accuracy_reference_settlement", float(ref_cs), tol, bool(ref_cs <= tol),
+                      "reference setting's settlement cross-check error")
+    ctx.results.flush()
+
+
+# ---------------------------------------------------------------------------------------------- reports
+def report(h5, rep) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if "multiscale" not in h5 or "grainscale/consolidation" not in h5:
+        rep.section("Multiscale", "no /multiscale results in results.h5")
+        return
+    a = h5["multiscale"].attrs
+    g = h5["grainscale/consolidation"]
+    c = h5["continuum"]
+    rep.section("Grains -> Biot parameters -> continuum column vs grain column",
+                f"Parameters {a['parameter_source']}; the continuum column has the box height with a drained cap "
+                f"above the drained-pore layer (see the job's docstring).")
+    rows = [["E_oed (constrained modulus, lambda + 2G)", a["E_oed_pa"], a["E_oed_pa_std"], "Pa"],
+            ["permeability k_yy", a["permeability_m2"], a["permeability_m2_std"], "m^2"],
+            ["porosity", a["porosity"], a["porosity_std"], "-"],
+            ["M = Kf/phi", a["M_pa"], a["M_pa_std"], "Pa"],
+            ["alpha (rigid grains)", a["alpha"], "n/a", "-"],
+            ["c = (k/mu)/(1/E_oed + 1/M)", a["c_m2_s"], "n/a", "m^2/s"],
+            ["H (drainage length)", a["H_m"], "n/a", "m"], ["H_box", a["H_box_m"], "n/a", "m"],
+            ["s_final = q H_box / E_oed", a["s_final_m"], "n/a", "m"], ["load q", a["load_pa"], "n/a", "Pa"]]
+    rep.table(f"Parameters measured on the column's packing (std over {int(a['n_seeds'])} packing seeds; "
+              "-1: not measured)", ["parameter", "value", "std", "unit"], rows)
+    if "multiscale/rve" in h5:
+        r = h5["multiscale/rve"].attrs
+        u = h5["multiscale/used"].attrs
+        rep.table(f"RVE tests (periodic packings, small strain; {int(r['n_samples'])} samples) against the column's "
+                  f"load step; the continuum ran on: {u['parameters']}",
+                  ["parameter", "RVE mean", "RVE std", "column", "continuum used"],
+                  [["K2D = lambda + G (Pa)", r["K_pa"], r["K_pa_std"], "n/a", "n/a"],
+                   ["G (Pa)", r["G_pa"], r["G_pa_std"], "n/a", "n/a"],
+                   ["constrained modulus lambda + 2G = K2D + G (Pa)", r["constrained_pa"], r["constrained_pa_std"],
+                    a["E_oed_pa"], u["E_oed_pa"]],
+                   ["permeability k_yy (m^2)", r["k_m2"], r["k_m2_std"], a["permeability_m2"], u["permeability_m2"]]])
+    Tc = float(a["Tc_s"])
+    tg, sg = g["time_s"][()], g["settlement_m"][()]
+    tc, sc = c["time_s"][()], c["settlement_m"][()]
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    a1.plot(tg / Tc, sg * 1e6, "-", label="grain scale")
+    a1.plot(tc[1:] / Tc, sc[1:] * 1e6, "--", label="continuum (upscaled)")
+    a1.set_xscale("log")
+    a1.set_xlabel("Tv = c t / H^2")
+    a1.set_ylabel("settlement (um)")
+    a1.legend()
+    d = h5["multiscale/settlement_difference"][()]
+    a2.plot(tg / Tc, d * 100, "-")
+    tol = float(a["tolerance"])
+    for sgn in (-1, 1):
+        a2.axhline(sgn * tol * 100, color="k", ls=":")
+    a2.axvline(float(a["tv_min"]), color="gray", ls=":")
+    a2.set_xscale("log")
+    a2.set_xlabel("Tv")
+    a2.set_ylabel("(s_grain - s_cont)/s_final (%)")
+    fig.tight_layout()
+    rep.figure(fig, "settlement", "Settlement against time, both scales (left) and their difference relative to "
+                                  "the final settlement (right; dotted: tolerance and Tv_min).")
+    pt, pg = g["profile_time_s"][()], g["pressure_profiles_pa"][()]
+    pc = c["profile_pressure_pa"][()]
+    y = g["slab_centre_m"][()]
+    q = float(a["load_pa"])
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for i in range(len(pt)):
+        a1.plot(pg[i] / q, y * 1e3, "o-", color=f"C{i}", label=f"Tv = {pt[i] / Tc:.3g}")
+        a1.plot(pc[i] / q, y * 1e3, "--", color=f"C{i}")
+        a2.plot(h5["multiscale/pressure_difference"][i] * 100, y * 1e3, "o-", color=f"C{i}")
+    a1.set_xlabel("p / q (grain: markers, continuum: dashed)")
+    a1.set_ylabel("height (mm)")
+    a1.legend(fontsize=7)
+    a2.set_xlabel("(p_grain - p_cont)/q (%)")
+    for sgn in (-1, 1):
+        a2.axvline(sgn * tol * 100, color="k", ls=":")
+    fig.tight_layout()
+    rep.figure(fig, "pressure_profiles", "Pore-pressure profiles at several times, both scales (left), and their "
+                                         "difference relative to the load (right).")
+    rows = []
+    for i in range(len(pt)):
+        rows.append([pt[i], float(h5["multiscale/pressure_difference_max"][i])])
+    rep.table("Pressure difference per profile time", ["time (s)", "max |p_grain - p_cont| / q"], rows)
+    rows = []
+    for name in ("crosscheck_settlement", "crosscheck_pressure"):
+        if f"checks/{name}" in h5:
+            ch = h5[f"checks/{name}"].attrs
+            rows.append([name, float(ch["value"]), float(ch["tolerance"]), "PASS" if bool(ch["passed"]) else "FAIL"])
+    rep.table("Cross-check", ["check", "value", "tolerance", "result"], rows)
+    walls = [[k[5:-2], float(v)] for k, v in a.items() if k.startswith("wall_") and k.endswith("_s")]
+    if walls:
+        rep.table("Stage wall times (s; a resumed run keeps the first run's)", ["stage", "wall s"], walls)
+
+
+def report_cost(h5, rep) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if "cost_accuracy/runs" not in h5:
+        rep.section("Cost-accuracy", "no /cost_accuracy results")
+        return
+    arr = h5["cost_accuracy/runs"][()]
+    names = {0: "grain pressure_every", 1: "continuum ny", 2: "continuum growth"}
+    rep.section("Accuracy against cost", "Each knob varied alone from the reference (first row of each); "
+                "error -1: the setting went unstable.")
+    rep.table("Runs", ["knob", "value", "wall s", "settlement err", "pressure err"],
+              [[names[int(r[0])], r[1], r[2], r[3], r[4]] for r in arr])
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for k, n in names.items():
+        sub = arr[(arr[:, 0] == k) & (arr[:, 3] >= 0)]
+        ax.plot(sub[:, 2], sub[:, 3], "o-", label=n)
+    ax.set_xscale("log")
+    ax.set_xlabel("wall time (s)")
+    ax.set_ylabel("settlement cross-check error")
+    ax.legend()
+    rep.figure(fig, "cost_accuracy", "Cross-check settlement error against wall time per knob.")
+
+
+SECTIONS = [PACKING, FLUID, MULTI, CONT]
+JOBS = {
+    "multiscale": (SECTIONS, ("packing", "fluid", "multiscale", "continuum"), run, report),
+    "crosscheck": (SECTIONS, ("packing", "fluid", "multiscale", "continuum"), run, report),
+    "cost-accuracy": (SECTIONS + [COST], ("packing", "fluid", "multiscale", "continuum", "cost_accuracy"), run_cost,
+                      report_cost),
+}
+
+
+# ---------------------------------------------------------------------------------------------- layered seafloor
+SEAFLOOR_MESH = "layered-seafloor.msh"
+SEAFLOOR_LAYERS = [("coarse", 1.0), ("fine", 1.0), ("coarse", 1.0), ("fine", 1.0)]    # bottom up, m
+
+SEAFLOOR = Section("seafloor", [
+    Key("mesh", "str", SEAFLOOR_MESH, "gmsh mesh with regions 'coarse', 'fine' and boundaries top/bottom/left/"
+        "right (a built-in scene's mesh is looked up beside the built-in scenes)"),
+    Key("grains", "int", 150, "grains per layer packing", lo=10, hi=200000),
+    Key("coarse_radius_m", "float", 2e-4, "mean grain radius of the coarse layers", unit="m", lo=0.0, lo_open=True),
+    Key("fine_radius_m", "float", 5e-5, "mean grain radius of the fine layers", unit="m", lo=0.0, lo_open=True),
+    Key("loading", "str", "gas", "'gas': overpressure at the base, drained top; 'sedimentation': a load growing "
+        "at a constant rate on the drained top", choices=("gas", "sedimentation")),
+    Key("gas_overpressure_pa", "float", 1e4, "base pore overpressure (loading = gas)", unit="Pa", lo=0.0,
+        lo_open=True),
+    Key("sedimentation_rate_pa_s", "float", 0.1, "load rate on the top (loading = sedimentation)", unit="Pa/s",
+        lo=0.0, lo_open=True),
+    Key("t_end_tc", "float", 3.0, "duration in units of the series consolidation time (sum h_i/sqrt(c_i))^2",
+        lo=0.0, lo_open=True),
+    Key("n_out", "int", 30, "output times (geometric)", lo=2, hi=2000),
+], doc="a layered bed section, each layer kind upscaled from its own packing")
+
+
+def seafloor_mesh_meshio(width=4.0, layers=SEAFLOOR_LAYERS, nx=16, ny_per_layer=6):
+    """The shipped mesh, as a meshio.Mesh with gmsh physical groups (regenerate: ``write_seafloor_mesh``)."""
+    import meshio
+
+    from continuum import meshes
+
+    tm = meshes.layered_bed(width, [h for _, h in layers], nx=nx, ny_per_layer=ny_per_layer)
+    m = tm.mesh
+    kinds = sorted({k for k, _ in layers})
+    tag_of = {k: i + 1 for i, k in enumerate(kinds)}
+    ctag = np.zeros(m.nelements, np.int64)
+    for i, (k, _) in enumerate(layers):
+        ctag[tm.regions[f"layer{i}"]] = tag_of[k]
+    lines, ltag, field = [], [], {k: np.array([tag_of[k], 2]) for k in kinds}
+    for j, b in enumerate(("bottom", "top", "left", "right")):
+        f = tm.boundaries[b]
+        lines.append(m.facets[:, f].T)
+        ltag.append(np.full(len(f), 10 + j))
+        field[b] = np.array([10 + j, 1])
+    pts = np.hstack([m.p.T, np.zeros((m.nvertices, 1))])
+    return meshio.Mesh(pts, [("triangle", m.t.T.astype(np.int64)), ("line", np.vstack(lines).astype(np.int64))],
+                       cell_data={"gmsh:physical": [ctag, np.concatenate(ltag)],
+                                  "gmsh:geometrical": [ctag, np.concatenate(ltag)]}, field_data=field)
+
+
+def write_seafloor_mesh(path):
+    import meshio
+
+    meshio.write(str(path), seafloor_mesh_meshio(), file_format="gmsh22", binary=False)
+
+
+def _scene_file_path(ctx, name):
+    from pathlib import Path
+
+    p = Path(name)
+    if p.is_absolute() and p.exists():
+        return p
+    origin = ctx.scene["run"].get("origin", "")
+    if origin and not origin.startswith("builtin:") and (Path(origin).parent / p).exists():
+        return Path(origin).parent / p
+    if p.exists():
+        return p
+    import importlib.resources
+
+    return Path(str(importlib.resources.files("workflows") / "scenes" / name))
+
+
+def run_seafloor(ctx) -> None:
+    """Upscale a coarse and a fine packing, solve the layered section on the shipped gmsh mesh, write XDMF."""
+    from continuum import BiotMaterial, BiotProblem, Displacement, Drained, Traction, meshes
+    from continuum.timestepping import solve
+
+    s = ctx.scene
+    sf = s["seafloor"]
+    state = ctx.checkpoint_load() or {}
+    par = {}
+    for i, kind in enumerate(("coarse", "fine")):
+        pk = dict(s["packing"], grains=sf["grains"], radius_m=sf[f"{kind}_radius_m"])
+        fluid = dict(s["fluid"], residual_aperture_m=1e-3 * sf[f"{kind}_radius_m"])
+        def fn(pk=pk, fluid=fluid, i=i):
+            return measure_parameters(make_packing(pk, ctx.seed + i), pk, fluid, s["multiscale"]["load_pa"])
+        par[kind] = {k: float(v) for k, v in _stage(ctx, state, f"par_{kind}", fn).items()}
+    mesh = meshes.from_meshio(_scene_file_path(ctx, sf["mesh"]))
+    mats = {}
+    for kind, p in par.items():
+        E = p["E_oed_pa"]
+        mats[kind] = BiotMaterial.from_moduli(K=0.75 * E, G=0.25 * E, alpha=1.0, M=p["M_pa"],
+                                              permeability=p["permeability_m2"], viscosity=p["viscosity_pa_s"], dim=2)
+    ys = mesh.mesh.p[1]
+    H = float(ys.max() - ys.min())
+    # layer thicknesses from the mesh: each region's share of the area / width (rectangular section)
+    W = float(np.ptp(mesh.mesh.p[0]))
+    area = {k: float(mesh.element_sizes()[idx].sum()) for k, idx in mesh.regions.items()}
+    tc = sum((area[k] / W) / math.sqrt(mats[k].c) for k in mats) ** 2
+    times = np.concatenate([[0.0], np.geomspace(1e-4 * tc, sf["t_end_tc"] * tc, sf["n_out"])])
+    if sf["loading"] == "gas":
+        pg = sf["gas_overpressure_pa"]
+        bcs = [Displacement("bottom", 1, 0.0), Displacement("left", 0, 0.0), Displacement("right", 0, 0.0),
+               Drained("bottom", pg), Drained("top", 0.0)]
+    else:
+        rate = sf["sedimentation_rate_pa_s"]
+        bcs = [Displacement("bottom", 1, 0.0), Displacement("left", 0, 0.0), Displacement("right", 0, 0.0),
+               Traction("top", normal=lambda t: -rate * t), Drained("top", 0.0)]
+    problem = BiotProblem(mesh, materials=mats, bcs=bcs)
+    sol = solve(problem, times, initial="rest", dt_max=0.02 * tc)
+    res = ctx.results
+    res.put("/continuum/time_s", np.asarray(sol.times, float), unit="s")
+    res.put("/continuum/points", np.asarray(sol.points, float), unit="m")
+    res.put("/continuum/pressure", np.asarray(sol.pressure, float), unit="Pa")
+    res.put("/continuum/displacement", np.asarray(sol.displacement, float), unit="m")
+    res.put("/continuum/cells", np.asarray(mesh.mesh.t.T, np.int64), cell_type="triangle")
+    for kind, mat in mats.items():
+        res.attrs(f"/continuum/material/{kind}", **mat.as_attrs())
+        res.attrs(f"/seafloor/{kind}", **par[kind])
+    res.attrs("/seafloor", tc_s=tc, loading=sf["loading"], height_m=H, width_m=W)
+    if sf["loading"] == "gas":
+        # late time: steady flow through layers in series; p(y) piecewise linear with slopes ~ 1/k_i.
+        # Check the pressure at mid-width along the height against it (exact for the steady state).
+        order = [(k, h) for k, h in SEAFLOOR_LAYERS]
+        R = sum(h / mats[k].permeability for k, h in order)
+        y_e, p_e, y0, p0 = [0.0], [pg], 0.0, pg
+        for k, h in order:
+            p0 -= pg * (h / mats[k].permeability) / R
+            y0 += h
+            y_e.append(y0)
+            p_e.append(p0)
+        yq = np.linspace(0.0, H, 41)
+        x = np.column_stack([np.full(len(yq), W / 2), yq])
+        p_num = np.asarray(sol.pressure_at(x, -1), float)
+        p_ex = np.interp(yq, y_e, p_e)
+        err = float(np.max(np.abs(p_num - p_ex)) / pg)
+        res.put("/seafloor/steady_pressure", np.column_stack([yq, p_num, p_ex]), columns="y m, p solved, p steady")
+        tol = 0.01
+        res.check("seafloor_steady_gas_pressure", err, tol, err <= tol,
+                  "late-time pressure vs the series-resistance steady profile, fraction of the overpressure "
+                  "(needs t_end_tc >> 1)")
+    _xdmf(ctx, dict(points=np.asarray(sol.points, float), cells=np.asarray(mesh.mesh.t.T, np.int64),
+                    time_s=np.asarray(sol.times, float), pressure=np.asarray(sol.pressure, float),
+                    displacement=np.asarray(sol.displacement, float)))
+    res.flush()
+
+
+def report_seafloor(h5, rep) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if "seafloor" not in h5:
+        rep.section("Layered seafloor", "no /seafloor results")
+        return
+    rows = []
+    for kind in ("coarse", "fine"):
+        a = h5[f"seafloor/{kind}"].attrs
+        rows.append([kind, a["E_oed_pa"], a["permeability_m2"], a["porosity"], a["M_pa"]])
+    rep.section("Layered seafloor", "Each layer kind upscaled from its own packing; fields in OUT/continuum.xdmf.")
+    rep.table("Layer parameters", ["layer", "E_oed (Pa)", "k (m^2)", "porosity", "M (Pa)"], rows)
+    if "seafloor/steady_pressure" in h5:
+        d = h5["seafloor/steady_pressure"][()]
+        fig, ax = plt.subplots(figsize=(5, 4))
+        ax.plot(d[:, 1], d[:, 0], "-", label="solved, last time")
+        ax.plot(d[:, 2], d[:, 0], "--", label="steady series solution")
+        ax.set_xlabel("pore pressure (Pa)")
+        ax.set_ylabel("height (m)")
+        ax.legend()
+        rep.figure(fig, "seafloor_pressure", "Gas overpressure at the base: late-time pore pressure profile.")
+
+
+JOBS["layered-seafloor"] = ([PACKING, FLUID, MULTI, SEAFLOOR],
+                            ("packing", "fluid", "multiscale", "seafloor"), run_seafloor, report_seafloor)
