@@ -309,6 +309,24 @@ def run_uniaxial(packing: dict, fluid: dict, pressure_pa, t_end_tc, n_steps, see
     return dict(x=xb, t=times, profile=prof, analytic=ana, l2=l2, k=k, D=D, L=L, M=M, phi=phi, T=T)
 
 
+def drained_oedometric_modulus(sim, base_pa: float, load_pa: float) -> float:
+    """E_oed = load / vertical strain of a dry load step ``base -> base + load`` on the top wall of ``sim``.
+
+    Loads in blocks of 1000 steps until the settlement changes by less than 0.2 % per block (the dry packing
+    creeps under the servo), at most 60 blocks.  Moves ``sim``: pass a copy or restore its state afterwards.
+    """
+    wl = sim.boundary
+    H0 = wl.height
+    prev = None
+    for _ in range(60):
+        _load_top(sim, base_pa + load_pa, None, 1000)
+        s_now = H0 - wl.height
+        if prev is not None and abs(s_now - prev) <= 2e-3 * abs(s_now):
+            break
+        prev = s_now
+    return load_pa / ((H0 - wl.height) / H0)
+
+
 def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, seed=0):
     sim = dense_packing(**packing, seed=seed)
     wl = sim.boundary
@@ -316,16 +334,7 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
     W = wl.width
     # oedometric modulus: a drained (dry) load step of the same size on a copy of the state
     state = sim.state_dict()
-    H0 = wl.height
-    # load until the settlement has converged (creep of the dry packing under the servo)
-    prev = None
-    for _ in range(60):
-        _load_top(sim, base + load_pa, None, 1000)
-        s_now = H0 - wl.height
-        if prev is not None and abs(s_now - prev) <= 2e-3 * abs(s_now):
-            break
-        prev = s_now
-    E_oed = load_pa / ((H0 - wl.height) / H0)
+    E_oed = drained_oedometric_modulus(sim, base, load_pa)
     sim.load_state_dict(state)
     sim._forces_valid = False
     fl = add_fluid(sim, fluid, boundary={"y_max": "drained"}, drained_pressure={"y_max": 0.0})

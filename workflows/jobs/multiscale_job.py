@@ -136,20 +136,11 @@ def make_packing(packing: dict, seed: int) -> dict:
 def measure_parameters(pstate: dict, packing: dict, fluid: dict, load_pa: float) -> dict:
     """E_oed (dry load step), k (Darcy along y), phi, M = Kf/phi, H (base to the drained top-pore centroid layer),
     H_box and the fluid-coupled DEM step, on the packing ``pstate`` (as ``fluid_job.run_consolidation``)."""
-    from workflows.jobs.fluid_job import _load_top, add_fluid, network_permeability
+    from workflows.jobs.fluid_job import add_fluid, drained_oedometric_modulus, network_permeability
 
     sim = restore_packing(pstate, packing)
-    wl = sim.boundary
     base = packing["compaction_stress_pa"]
-    H0 = wl.height
-    prev = None
-    for _ in range(60):
-        _load_top(sim, base + load_pa, None, 1000)
-        s_now = H0 - wl.height
-        if prev is not None and abs(s_now - prev) <= 2e-3 * abs(s_now):
-            break
-        prev = s_now
-    E_oed = load_pa / ((H0 - wl.height) / H0)
+    E_oed = drained_oedometric_modulus(sim, base, load_pa)
     sim = restore_packing(pstate, packing)
     wl = sim.boundary
     fl = add_fluid(sim, fluid, boundary={"y_max": "drained"}, drained_pressure={"y_max": 0.0})
