@@ -19,12 +19,13 @@ symmetric quasi-definite system
     [ -C   -(Mp + L_w + dt_eff Kp)  ] [p] = [ -dt_eff f_p + sum_j (a_j / a0) Zs^j  ]
 
 where ``L_w = sum_e w_e h_e^2/(lam+2G)_e int_e grad p . grad q`` is the optional early-time pressure-jump
-stabilisation with element weights w_e (zero normally; see timestepping), Zs = Z + L_w p.  The
+stabilisation with element weights w_e (zero normally; see timestepping), Zs = Z + L_w (p - p^0).  The
 rigid plate is imposed by merging the plate DOFs into one generalized DOF (``u_full = u_red[red]``, the plate
-row being the sum of its DOFs' rows).  Dirichlet DOFs become identity rows and columns (their coupling moves to
-the right-hand side), and the pressure unknown is scaled by ``s = max(lam + 2G) / h_mean`` so that both
-diagonal blocks have comparable size.  Element matrices are computed in batches with numpy (no Python loop
-over elements) and summed once into the monolithic pattern; a new dt only rescales stored data arrays.
+row being the sum of its DOFs' rows).  Dirichlet DOFs are eliminated (the step solves on the free DOFs only;
+their coupling moves to the right-hand side), and the pressure unknown is scaled by
+``s = max(lam + 2G) / h_mean`` so that both diagonal blocks have comparable size.  Element matrices are
+computed in batches with numpy (no Python loop over elements) and summed once into the monolithic pattern;
+a new dt only rescales stored data arrays.
 """
 from __future__ import annotations
 
@@ -184,57 +185,77 @@ def reference_blocks(ub, pb, co, beta_h2):
 
 
 class Condensed:
-    """The step matrix ``M0 + tau M1 + b M2`` (pressure-scaled) with the fixed DOFs of ``fixed`` turned into
-    identity rows and columns (Dirichlet condensation without renumbering), and the free-to-fixed coupling for
-    the right-hand side.  Unknown vector y = x / scale, ordering: reduced u, then p."""
+    """The step matrix ``M0 + tau M1 + b M2`` (pressure-scaled) restricted to the free DOFs of ``fixed``
+    (Dirichlet elimination: ``A_ff y_f = D_f (b_f - A_fd x_d)``), and the free-to-fixed coupling for the
+    right-hand side.  Removing the fixed rows and columns (instead of keeping them as identity rows inside the
+    full pattern) cuts the SuperLU fill by ~27 % on the 148,739-DOF Terzaghi benchmark.  Unknown vector
+    y = x[free] / scale[free], ordering: free reduced u, then free p (``n_u`` free u DOFs)."""
 
     def __init__(self, sysm: "BiotSystem", fixed):
         t0 = time.perf_counter()
+        fixed = np.asarray(fixed, bool)
         self.fixed = fixed
         self.sysm = sysm
         self.ci = np.nonzero(fixed)[0]
-        self.n_u = int(sysm.n_ur)
+        self.fi = np.nonzero(~fixed)[0]
+        self.n_u = int(np.count_nonzero(~fixed[:sysm.n_ur]))
         M0 = sysm.M0
         row, col = sysm.M0_rows, M0.indices
         fr, fc = fixed[row], fixed[col]
         keep = ~(fr | fc)
         D = sysm.scale
-        w = np.where(keep, D[row] * D[col], 0.0)
-        self.data0 = M0.data * w
-        self.data0[sysm.M0_diag[self.ci]] = 1.0
-        self.data1 = sysm.M1_data * w
+        self.keep = np.nonzero(keep)[0]
+        w = (D[row] * D[col])[self.keep]
+        self.data0 = M0.data[self.keep] * w
+        self.data1 = sysm.M1_data[self.keep] * w
         self.w = w
+        # free-free pattern: rows and columns keep their order, so the kept entries are already in CSR order
+        nf = len(self.fi)
+        fmap = -np.ones(len(fixed), dtype=np.int64)
+        fmap[self.fi] = np.arange(nf)
+        itype = np.int32 if max(nf, len(self.keep)) < 2 ** 31 - 1 else np.int64
+        self.indices = fmap[col[self.keep]].astype(itype)
+        counts = np.bincount(row[self.keep], minlength=len(fixed))[self.fi]
+        self.indptr = np.concatenate([[0], np.cumsum(counts)]).astype(itype)
+        self.shape = (nf, nf)
         # free rows x fixed columns (unscaled), for the right-hand side
         m = (~fr) & fc
         cmap = -np.ones(len(fixed), dtype=np.int64)
         cmap[self.ci] = np.arange(len(self.ci))
-        self.fc_shape = (len(fixed), len(self.ci))
+        self.fc_shape = (nf, len(self.ci))
         self.fc_idx = np.nonzero(m)[0]
-        self.fc_rc = (row[m], cmap[col[m]])
+        self.fc_rc = (fmap[row[m]], cmap[col[m]])
         self.fc = [sp.csr_matrix((d[m], self.fc_rc), shape=self.fc_shape) for d in (M0.data, sysm.M1_data)]
         self.D = D
+        self.Df = D[self.fi]
         self.setup_s = time.perf_counter() - t0
 
     def matrix(self, tau, wstab=None):
-        """Scaled matrix for dt_eff = tau and element stabilisation weights ``wstab`` (CSR, symmetric)."""
-        M0 = self.sysm.M0
+        """Scaled free-DOF matrix for dt_eff = tau and element stabilisation weights ``wstab`` (CSR,
+        symmetric)."""
         data = self.data0 + tau * self.data1
         if wstab is not None:
-            data = data + self.sysm.stab_data(wstab) * self.w
-        return sp.csr_matrix((data, M0.indices, M0.indptr), shape=M0.shape)
+            data = data + self.sysm.stab_data(wstab)[self.keep] * self.w
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=self.shape)
 
     def rhs(self, rhs, xc, tau, wstab=None):
-        """Scaled right-hand side for the prescribed values xc on the fixed DOFs."""
-        r = rhs - self.fc[0] @ xc - tau * (self.fc[1] @ xc)
+        """Scaled free-DOF right-hand side for the prescribed values xc on the fixed DOFs."""
+        r = rhs[self.fi] - self.fc[0] @ xc - tau * (self.fc[1] @ xc)
         if wstab is not None:
             d2 = self.sysm.stab_data(wstab)[self.fc_idx]
             r -= sp.csr_matrix((d2, self.fc_rc), shape=self.fc_shape) @ xc
-        r = self.D * r
-        r[self.ci] = xc / self.D[self.ci]
-        return r
+        return self.Df * r
 
-    def unscale(self, y):
-        return self.D * y
+    def restrict(self, x):
+        """Scaled free part y of a full reduced state x (e.g. an initial guess)."""
+        return x[self.fi] / self.Df
+
+    def unscale(self, y, xc):
+        """Full reduced state x from the scaled free solution y and the prescribed values xc."""
+        x = np.empty(len(self.fixed))
+        x[self.fi] = self.Df * y
+        x[self.ci] = xc
+        return x
 
 
 def _elasticity_csr(sysm):

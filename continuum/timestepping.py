@@ -20,8 +20,8 @@ Early-time cure (``first_step="auto"``).  When c dt / h^2 is small at a drained 
 overshoots the pressure (by ~42 % at c dt/h^2 = 1e-4; BENCHMARKS.md; Murad & Loula 1994; Rodrigo, Gaspar, Hu &
 Zikatanov 2016).  For such steps the mass equation gets the pressure-jump stabilisation
 ``beta int grad(p_t) . grad q`` with ``beta = b h^2 / (lam + 2G)`` per element (Aguilar, Gaspar, Lisbona &
-Rodrigo 2008; Rodrigo et al. 2016 use b = 1/4 for P1-P1), discretised by the same BDF formula with the true
-pressure history, so that switching it off at larger steps leaves no spurious source.  Measured on Terzaghi
+Rodrigo 2008; Rodrigo et al. 2016 use b = 1/4 for P1-P1), discretised by the same BDF formula as Z with the
+true pressure history (it moves fluid between nodes and sums to zero: no net source).  Measured on Terzaghi
 (tests/verification/test_continuum_hardcases.py): plain P2-P1 overshoots 42 % for r = c dt/h^2 -> 0, 17-23 %
 at r = 0.1, 3 % at r = 0.3 (BDF2) and nothing at r = 1; b = 1/4 keeps it below 0.2 % for all r <= 0.1 there,
 but the layered bed (stiffness contrast 100, nearly incompressible water, drainage through a stiff permeable
@@ -29,7 +29,21 @@ layer) still overshoots 1.8 % with b = 1/4, 0.95 % with b = 1/2 and 0.03 % with 
 later (Terzaghi L2 error at Tv = 0.01 after a stabilised start: 2.3e-4, 3.7e-4, 6.6e-4).  So b = 1/2 for
 r <= 0.1, tapering linearly to 0 at r = 0.5 (``stabilisation_weight``), evaluated per element, so that only
 elements with small c dt/h^2 (for example a soft clay layer next to a draining sand) are stabilised.
-``first_step="plain"`` switches the cure off.  A stabilised run starts from the computed undrained state.
+The overshoot is born in the sharp drained layer just after the load; once c t/h^2 = O(1) the layer spans
+elements and plain steps stay bounded, while a cure kept on damps the physics: on Cryer's sphere (uniform
+steps, c dt/h^2 ~ 0.04-0.13) it cut the centre-pressure (Mandel-Cryer) peak by 8.8 % on 3,072 DOFs and 2.5 %
+on 20,604 DOFs.  So the weight also fades with the time since the load, per element: full while
+c t/h^2 <= 0.05, tapering linearly to 0 at c t/h^2 = 0.4 (``STAB_T_ON``, ``STAB_T_OFF``), and the stabilised
+content is written in conservative form, Zs^j = Z^j + L_{w_j} (p^j - p^0) with each level's own weights, so
+that the fluid the stabilisation moved between nodes is handed back while the weight tapers (with the
+stabilised form L_w dp/dt kept to the end, a stabilisation switched off leaves its redistribution in
+place: a taper over c t/h^2 = 0.1-0.3 then still cut the Cryer peak by 3.5 %).  Measured (tests/verification):
+Cryer peak -1.5 % (3,072 DOFs) and -0.0 % (20,604 DOFs) with this default; Terzaghi bounded within 0.1 %
+for first steps c dt/h^2 = 1e-4 ... 0.3 (geometric and uniform steps); the layered bed 0.95 % above p0 as
+before.  The cure is still visible early on coarse meshes (Cryer centre pressure 0.19 p0 too high at the
+first output on 3,072 DOFs; within 2.4 % of the peak after half the peak time).  "Since the load" means
+since t = 0: a load jump later in a run is not detected.  ``first_step="plain"`` switches the cure off.
+A stabilised run starts from the computed undrained state.
 """
 from __future__ import annotations
 
@@ -51,6 +65,10 @@ __all__ = ["solve", "Solution", "plan_steps", "bdf_coefficients"]
 STAB_C_BETA = 0.5
 STAB_R_ON = 0.1     # full weight below this c dt / h^2
 STAB_R_OFF = 0.5    # no stabilisation above it (plain P2-P1 overshoot < 0.5 % there)
+# and it fades out with the time elapsed since the load: full weight while c t / h^2 <= STAB_T_ON, tapering
+# linearly to 0 at STAB_T_OFF (calibrated on Cryer's sphere and Terzaghi, see the module docstring)
+STAB_T_ON = 0.05
+STAB_T_OFF = 0.4
 # hold="auto" uses the doubling ladder on systems with at least this many DOFs (0: always; measured on
 # Terzaghi, 160 cells: the same 4e-4 accuracy with 22 factorisations instead of 107 for plain geometric steps)
 HOLD_AUTO_DOFS = 0
@@ -163,11 +181,13 @@ def plan_steps(out_times, dt0=None, growth=1.2, n_steps=None, dt_max=np.inf, hol
     return np.asarray(ends)
 
 
-def stabilisation_weight(r):
-    """Weight b(r) of the pressure-jump stabilisation for an element with c dt / h^2 = r (array or scalar):
-    STAB_C_BETA below STAB_R_ON, tapering linearly to 0 at STAB_R_OFF."""
+def stabilisation_weight(r, rt=0.0):
+    """Weight b of the pressure-jump stabilisation for an element with c dt / h^2 = r and c t / h^2 = rt
+    (t: time elapsed since the load; arrays or scalars): STAB_C_BETA for r <= STAB_R_ON, tapering linearly
+    to 0 at STAB_R_OFF, times a factor 1 for rt <= STAB_T_ON tapering linearly to 0 at STAB_T_OFF."""
     f = (STAB_R_OFF - np.asarray(r, float)) / (STAB_R_OFF - STAB_R_ON)
-    return STAB_C_BETA * np.clip(f, 0.0, 1.0)
+    g = (STAB_T_OFF - np.asarray(rt, float)) / (STAB_T_OFF - STAB_T_ON)
+    return STAB_C_BETA * np.clip(f, 0.0, 1.0) * np.clip(g, 0.0, 1.0)
 
 
 def _step_ratio(sysm, dt):
@@ -205,8 +225,8 @@ def solve(problem: BiotProblem, times, scheme="bdf2", dt0=None, growth=1.2, n_st
     give relative L2 pressure errors 3e-3, 1.3e-3, 5e-4 with 109 steps and 9 factorisations; dt0 = t1/500
     with growth 1.07 gives 3.7e-4, 3.0e-4, 5.4e-4 with 181 steps and 22 factorisations (tests/verification).
     initial: "undrained" (t = 0 output = undrained response to the load at t = 0+) or "rest" (zeros).
-    first_step: "auto" (early-time cure: elements with c dt/h^2 < STAB_R_OFF get the pressure-jump
-    stabilisation, see module docstring; "stabilised" is an alias) or "plain" (no cure).
+    first_step: "auto" (early-time cure: elements with c dt/h^2 < STAB_R_OFF and c t/h^2 < STAB_T_OFF get
+    the pressure-jump stabilisation, see module docstring; "stabilised" is an alias) or "plain" (no cure).
     start: how BDF2 starts: "be" (default; one backward-Euler step, ten times more accurate after a step load,
     one more factorisation in a uniform run) or "rest" (exact rest history Z = 0 for t < 0: the same matrix
     as the following constant steps, so a uniform run factors once).
@@ -250,14 +270,16 @@ def solve(problem: BiotProblem, times, scheme="bdf2", dt0=None, growth=1.2, n_st
     log.info("Biot solve: %d DOFs (%d fixed), %d steps, scheme %s, %s solver", sysm.N, len(cond.ci), len(ends),
              scheme, kind)
 
-    def bweight(dt):
-        """Element weights of the stabilisation for a step dt (None: no stabilisation)."""
+    def bweight(dt, t_end):
+        """Element weights of the stabilisation for a step dt ending at t_end [s after the load at t = 0]
+        (None: no stabilisation)."""
         if first_step == "plain" or len(sysm.drained_elements) == 0:
             return None
-        w = stabilisation_weight(sysm.coef["c"] * dt / sysm.h ** 2)
+        ch2 = sysm.coef["c"] / sysm.h ** 2
+        w = stabilisation_weight(ch2 * dt, ch2 * t_end)
         return w if np.any(w > 0) else None
 
-    b_first = bweight(ends[0]) is not None if len(ends) else False
+    b_first = bweight(ends[0], ends[0]) is not None if len(ends) else False
     nt, npv = len(times), sysm.problem.mesh.mesh.nvertices
     P = np.zeros((nt, npv))
     U = np.zeros((nt, npv, sysm.dim))
@@ -287,7 +309,7 @@ def solve(problem: BiotProblem, times, scheme="bdf2", dt0=None, growth=1.2, n_st
         key = ("undrained",)
         solver_u = StepSolver(choose_solver(linear_solver, sysm.N, sysm.dim, nnz), cu.n_u, rtol=rtol)
         solver_u.prepare(key, lambda: cu.matrix(0.0))
-        x0 = cu.unscale(solver_u.solve(key, cu.rhs(rhs, xc, 0.0)))
+        x0 = cu.unscale(solver_u.solve(key, cu.rhs(rhs, xc, 0.0)), xc)
         solver.n_factorisations += solver_u.n_factorisations
         solver.factor_s += solver_u.factor_s
         solver.solve_s += solver_u.solve_s
@@ -300,6 +322,10 @@ def solve(problem: BiotProblem, times, scheme="bdf2", dt0=None, growth=1.2, n_st
     Z_nm1 = np.zeros_like(Z_n)
     x_nm2, Z_nm2 = x_nm1, Z_nm1
     nur = sysm.n_ur
+    # stabilisation content S = L_w (p - p^0) of each history level (zero at and before t = 0)
+    P0 = x0[nur:].copy()
+    S_n = np.zeros_like(Z_n)
+    S_nm1, S_nm2 = S_n, S_n
     t, dt_prev, dt_prev2 = 0.0, None, None
     n_doubling = 0
     bal = {k: np.zeros(len(ends)) for k in ("t", "dt", "storage_change", "storage_rate_dt", "inflow_flux",
@@ -308,7 +334,7 @@ def solve(problem: BiotProblem, times, scheme="bdf2", dt0=None, growth=1.2, n_st
     n_stab = 0
     for k, t_new in enumerate(ends):
         dt = t_new - t
-        xh, Zh = x_nm1, Z_nm1                                   # the second history level
+        xh, Zh, Sh = x_nm1, Z_nm1, S_nm1                        # the second history level
         if scheme == "bdf2" and k == 0 and start == "rest":
             a0, a1, a2 = bdf_coefficients("bdf2", dt, dt)        # exact rest history Z^0 = Z^-1 = 0
         elif (scheme == "bdf2" and dt_prev2 is not None and abs(dt - 2.0 * dt_prev) <= 1e-9 * dt
@@ -316,29 +342,30 @@ def solve(problem: BiotProblem, times, scheme="bdf2", dt0=None, growth=1.2, n_st
             # step doubling: t_n - dt = t_{n-2} exactly, so the constant-step BDF2 formula applies with the
             # stored state n-2 (same matrix as the following constant steps of the new level)
             a0, a1, a2 = bdf_coefficients("bdf2", dt, dt)
-            xh, Zh = x_nm2, Z_nm2
+            xh, Zh, Sh = x_nm2, Z_nm2, S_nm2
             n_doubling += 1
         else:
             a0, a1, a2 = bdf_coefficients(scheme, dt, dt_prev)
         tau = dt / a0
-        w = bweight(dt)
+        w = bweight(dt, t_new)
         Lw = None
         fu, fp = sysm.loads(t_new)
-        Zs_n = Z_n
+        # stabilised content Zs = Z + S, S^j = L_{w_j} (p^j - p^0) with each level's own weights; the new
+        # level's S^{n+1} = L_w p^{n+1} - L_w p^0 (its first part is in the matrix, the second moves here)
+        Zs_n, Zs_nm1 = Z_n + S_n, Zh + Sh
         if w is not None:
             n_stab += 1
             Lw = sysm.stab_matrix(w)
-            Zs_n = Z_n + Lw @ x_n[nur:]
-            Zs_nm1 = Zh + Lw @ xh[nur:]
-        else:
-            Zs_nm1 = Zh
+            LP0 = Lw @ P0
+            Zs_n = Zs_n + LP0
+            Zs_nm1 = Zs_nm1 + LP0
         rhs_p = -tau * fp + (a1 * Zs_n + a2 * Zs_nm1) / a0
         rhs = np.concatenate([fu, rhs_p])
         xc = sysm.constrained_values(t_new)[cond.ci]
-        key = (float(f"{tau:.10e}"), float(f"{dt:.10e}") if w is not None else 0.0)
+        key = (float(f"{tau:.10e}"), w.tobytes() if w is not None else b"")
         solver.prepare(key, lambda: cond.matrix(tau, w))
         x = cond.unscale(solver.solve(key, cond.rhs(rhs, xc, tau, w),
-                                      x0=x_n / cond.D if kind == "iterative" else None))
+                                      x0=cond.restrict(x_n) if kind == "iterative" else None), xc)
         if not np.all(np.isfinite(x)):
             raise SolverError(f"step {k} to t = {t_new:.6g} s produced non-finite values (dt = {dt:.3g} s)")
         Z = sysm.fluid_content(x)
@@ -347,10 +374,9 @@ def solve(problem: BiotProblem, times, scheme="bdf2", dt0=None, growth=1.2, n_st
         # differences first (a0 + a1 + a2 = 0), so that late small changes are not lost to round-off
         dZ, dZh = Z - Z_n, Z_n - Zh
         fixed_p = sysm.fixed[nur:]
-        dZs, dZsh = dZ, dZh
-        if Lw is not None:
-            dZs = dZ + Lw @ (p - x_n[nur:])
-            dZsh = dZh + Lw @ (x_n[nur:] - xh[nur:])
+        S = Lw @ (p - P0) if Lw is not None else np.zeros_like(Z)
+        dZs = dZ + (S - S_n)
+        dZsh = dZh + (S_n - Sh)
         R = (a0 * dZs - a2 * dZsh) / dt + sysm.Kp @ p - fp
         rate = (a0 * dZ.sum() - a2 * dZh.sum()) / dt
         q_in = fp.sum()
@@ -363,6 +389,7 @@ def solve(problem: BiotProblem, times, scheme="bdf2", dt0=None, growth=1.2, n_st
             bal[name][k] = v
         x_nm2, x_nm1, x_n = x_nm1, x_n, x
         Z_nm2, Z_nm1, Z_n = Z_nm1, Z_n, Z
+        S_nm2, S_nm1, S_n = S_nm1, S_n, S
         dt_prev2, dt_prev, t = dt_prev, dt, t_new
         i = out_index.get(float(t_new))
         if i is not None:

@@ -226,3 +226,36 @@ def test_blockwise_global_matrix_equals_coo_path(mesh):
     a, b = _global_matrix_blocks(s), _global_matrix_coo(s)
     assert a.shape == b.shape and abs(a - b).max() <= 1e-13 * abs(b).max()
     assert a.has_canonical_format
+
+
+def test_condensed_system_is_the_free_dof_block():
+    # Dirichlet elimination: the step matrix holds the free DOFs only (no identity rows for fixed DOFs), and
+    # solving it with the lifted right-hand side gives the state whose free rows of the full (unscaled) system
+    # K x = b hold and whose fixed entries equal the prescribed values; a dense solve of this small system is
+    # accurate to ~1e-12 relative, so 1e-9 leaves room for the scaling
+    import scipy.sparse.linalg as spla
+    mesh = meshes.column(1.0, width=1.0, nx=2, ny=3)
+    pr = BiotProblem(mesh, {"all": MAT}, [Displacement("bottom", "all", 0.0), Displacement("left", "x", 0.002),
+                                          Traction("top", normal=-1.0), Drained("top", pressure=0.3)])
+    s = BiotSystem(pr)
+    cond = s.condensed()
+    tau = 0.05
+    free = ~s.fixed
+    A = cond.matrix(tau)
+    assert A.shape == (int(free.sum()),) * 2
+    assert abs(A - A.T).max() <= 1e-12 * abs(A).max()
+    fu, fp = s.loads(0.1)
+    b = np.concatenate([fu, -tau * fp])
+    xc = s.constrained_values(0.1)[cond.ci]
+    x = cond.unscale(spla.spsolve(A.tocsc(), cond.rhs(b, xc, tau)), xc)
+    K = (s.M0 + tau * _m1_matrix(s)).tocsr()
+    r = (K @ x - b)[free]
+    assert np.linalg.norm(r) <= 1e-9 * np.linalg.norm(b[free] - K[free][:, s.fixed] @ xc)
+    np.testing.assert_array_equal(x[s.fixed], xc)
+    assert np.any(xc != 0)
+
+
+def _m1_matrix(s):
+    """M1 = -Kp on the M0 pattern, as a sparse matrix."""
+    import scipy.sparse as sp
+    return sp.csr_matrix((s.M1_data, s.M0.indices, s.M0.indptr), shape=s.M0.shape)

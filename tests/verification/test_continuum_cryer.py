@@ -97,10 +97,10 @@ def _cryer_fe(nrefs, n_steps, linear_solver="direct", first_step="plain"):
     bcs = [Displacement("x0", 0, 0.0), Displacement("y0", 1, 0.0), Displacement("z0", 2, 0.0),
            Traction("outer", normal=-1e5), Drained("outer", 0.0)]
     problem = BiotProblem(tm, {"all": mat}, bcs)
-    # uniform steps up to 0.15 R^2/c (the peak is at 0.058 R^2/c): one factorisation.  first_step="plain": the
-    # solver's early-time cure ("auto") adds pressure diffusion that damps the Mandel-Cryer rise (peak -8.8 % on
-    # this mesh, -2.5 % on nrefs = 4, measured 14:25 UTC); the plain scheme's early overshoot stays at the drained
-    # surface, far from the centre
+    # uniform steps up to 0.15 R^2/c (the peak is at 0.058 R^2/c).  first_step="plain" here: the plain scheme's
+    # early overshoot (20 % above the exact maximum at the first output on nrefs = 3) stays at the drained surface,
+    # far from the centre.  The default cure ("auto") now fades with c t/h^2 (continuum.timestepping); before
+    # that it damped the Mandel-Cryer peak by 8.8 % on nrefs = 3 and 2.5 % on nrefs = 4
     times = np.linspace(0.0, 0.15 / mat.c, n_steps + 1)[1:]
     sol = solve(problem, times=times, n_steps=n_steps, first_step=first_step, linear_solver=linear_solver)
     centre = int(np.argmin(np.linalg.norm(sol.points, axis=1)))
@@ -133,3 +133,21 @@ def test_cryer_fe_iterative_path_matches_direct():
     np.testing.assert_allclose(pc_i, pc_d, rtol=0, atol=1e-6 * np.max(np.abs(pc_d)))
     np.testing.assert_allclose(sol_i.displacement, sol_d.displacement, rtol=0,
                                atol=1e-6 * np.max(np.abs(sol_d.displacement)))
+
+
+def test_cryer_fe_default_cure_keeps_overshoot_within_two_percent():
+    # issue 2 with the DEFAULT scheme (first_step="auto"): the early-time cure must not damp the Mandel-Cryer
+    # peak by more than 2 %.  Measured when written: -1.5 % on this 512-tet octant (3,072 DOFs; -8.8 % with the
+    # cure that stayed on while c dt/h^2 was small), -0.0 % on nrefs = 4 (20,604 DOFs, 17 s)
+    sol, pc, exact = _cryer_fe(nrefs=3, n_steps=60, first_step="auto")
+    t_pk, p_pk = exact.peak()
+    i = int(np.argmax(pc))
+    assert sol.stats["n_stabilised_steps"] > 0      # the cure did act (c dt/h^2 ~ 0.04-0.13 here)
+    assert abs(pc[i] / p_pk - 1.0) < 0.02, (pc[i] / exact.p0, p_pk / exact.p0)
+    # the peak time within one output spacing + 5 % as for the plain scheme (measured 1.03 t_peak)
+    assert abs(sol.times[i] / t_pk - 1.0) < 0.12
+    # after the cure has faded (t >= t_peak / 2) the curve follows the exact one as the plain scheme's does
+    # (6 % as above; measured 2.4 %).  Earlier the cure is visible: 0.19 p0 too high at the first output
+    late = sol.times >= 0.5 * t_pk
+    dev = np.max(np.abs(pc - exact.centre_pressure(sol.times))[late]) / p_pk
+    assert dev < 0.06, dev
