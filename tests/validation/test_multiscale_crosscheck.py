@@ -1,10 +1,12 @@
 """Cross-scale validation (issue 8): the grain-scale consolidation of a column and the continuum consolidation of
 the same column, run on the parameters measured on the same packing (E_oed from a drained load step, k from a
-Darcy solve, M = Kf/phi, alpha = 1), agree in settlement and pore pressure.
+Darcy solve, M = Kf/phi, alpha = 1, and b, the pore area lost per unit strain in the same step), agree in
+settlement and pore pressure.
 
 The case is the default ``multiscale`` scene (200 grains, 2 x 14 grains, load 2e4 Pa on 1e5 Pa compaction, exact
-``direct`` pressure solves).  Measured on it (2026-12-13): settlement error 6.3 % of the final settlement
-(Tv >= 0.02), pressure error 10.6 % of the load (worst: Tv = 0.5, grain column ahead of the continuum).  The
+``direct`` pressure solves).  Measured on it (2026-12-13): settlement error 3.3 % of the final settlement
+(Tv >= 0.02), pressure error 8.9 % of the load (before b entered c: 6.3 % and 10.6 %, the grain column ahead of
+the continuum by the ~12 % in c that b = 0.89 accounts for).  The
 issue's 2 % / 2 % is NOT reached by this small column; the test holds the bounds we can justify (below) and keeps
 the 2 % target as the scene's own /checks entries (they report FAIL today; see the issue note).
 """
@@ -26,18 +28,18 @@ def _checks(path):
 
 
 def test_settlement_agrees_within_justified_bound(default_run):
-    # Bound 8 %: a regression bound, not theory.  The grain-scale consolidation scene holds this same column to 5 %
-    # against Terzaghi and itself measures 6.7 % there (the seed's Yade column: 10.3 %); here 6.3 % (ny = 80;
-    # 6.2 % at ny = 40).  8 % = the measured value plus a margin of 1.7 %; the run-to-run knobs moved it by 3e-4
+    # Bound 5 %: a regression bound, not theory.  The grain-scale consolidation scene holds this same column to 5 %
+    # against Terzaghi and itself measures 3.7 % there (the seed's Yade column: 10.3 %); here 3.3 % (6.3 % with
+    # b = 1 in c).  5 % = the measured value plus a margin of 1.7 %; the run-to-run knobs moved it by 3e-4
     # (cost-accuracy: pressure_every 1..4), other packing seeds are not covered (seed 0 only; the E_oed spread
     # over seeds 0..2 is 17 %).  A wrong E_oed hand-over (K2D = lambda + G instead of
     # lambda + 2G: s_final 33 % larger) would put it far outside the bound.
     e = _checks(default_run)["crosscheck_settlement"]
-    assert e <= 0.08, f"settlement cross-check {e:.4f} > 0.08"
+    assert e <= 0.05, f"settlement cross-check {e:.4f} > 0.05"
 
 
 def test_pressure_agrees_within_justified_bound(default_run):
-    # Bound 15 % of the load: the measured 10.6 % plus the slab-averaging noise of ~30 pores per slab (a few %).
+    # Bound 13 % of the load: the measured 8.9 % plus the slab-averaging noise of ~30 pores per slab (a few %).
     # (Not derived from theory: a regression bound that keeps the reported gap from growing unnoticed.)
     e = _checks(default_run)["crosscheck_pressure"]
-    assert e <= 0.15, f"pressure cross-check {e:.4f} > 0.15"
+    assert e <= 0.13, f"pressure cross-check {e:.4f} > 0.13"

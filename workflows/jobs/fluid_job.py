@@ -14,9 +14,13 @@ report, Subtask 4.1, Figures 4-7).  Each builds a compacted packing (random plac
   (sealed far end), ``D = k M / mu`` with k from a steady Darcy solve on the same network and ``M = Kf / phi``.
   Check: relative L2 error <= 5 %.
 * ``consolidation``: drained top, step load on the top wall (load-controlled by a servo whose gain is set by the
-  contact stiffness of the wall's grains), Terzaghi with ``c = (k/mu) / (1/E_oed + 1/M)`` from E_oed measured by a drained load step
-  on the same packing and k from a steady Darcy solve.  Checks: settlement error <= 5 % of the final settlement
-  for Tv >= 0.02, deep pore pressure within 2.5 % of the load right after loading.
+  contact stiffness of the wall's grains), Terzaghi with ``c = (k/mu) / (b/E_oed + 1/M)`` from E_oed measured by a drained
+  load step on the same packing and k from a steady Darcy solve.  ``b = d(pore area) / d(box area)`` is measured in
+  the same dry step: the network's pore area is the void (overlap lenses added back), so a compression shrinks the
+  box by more than the pore space (the lenses grow; ~11 % at kn/p = 100, upscaling.rve), while the fluid force
+  (chord rule) keeps alpha = 1 on the stress side.  The fluid expelled per unit strain is therefore b, not 1.
+  Checks: settlement error <= 5 % of the final settlement for Tv >= 0.02, deep pore pressure within 2.5 % of the
+  load right after loading.
 """
 from __future__ import annotations
 
@@ -309,14 +313,26 @@ def run_uniaxial(packing: dict, fluid: dict, pressure_pa, t_end_tc, n_steps, see
     return dict(x=xb, t=times, profile=prof, analytic=ana, l2=l2, k=k, D=D, L=L, M=M, phi=phi, T=T)
 
 
-def drained_oedometric_modulus(sim, base_pa: float, load_pa: float) -> float:
+def drained_oedometric_modulus(sim, base_pa: float, load_pa: float, volume_coupling: bool = False):
     """E_oed = load / vertical strain of a dry load step ``base -> base + load`` on the top wall of ``sim``.
 
     Loads in blocks of 1000 steps until the settlement changes by less than 0.2 % per block (the dry packing
     creeps under the servo), at most 60 blocks.  Moves ``sim``: pass a copy or restore its state afterwards.
+
+    ``volume_coupling=True`` returns ``(E_oed, b)`` with ``b = -d(pore area) / -d(box area)`` over the same step,
+    the pore area of the fluid's pore network (``FluidEffect`` geometry, the void with the overlap lenses added
+    back) on the network of the start state: the fluid volume expelled per unit volumetric strain (< 1: the
+    contact lenses grow under the load).
     """
     wl = sim.boundary
     H0 = wl.height
+    probe = None
+    if volume_coupling:
+        from grainscale.fluid_effect import FluidEffect
+
+        probe = FluidEffect(residual_aperture=1e-3 * float(sim.grains.radius.mean()))
+        probe.setup(sim)              # geometry only: not attached to sim.effects
+        vp0, a0 = float(probe.geo.area.sum()), float(wl.area)
     prev = None
     for _ in range(60):
         _load_top(sim, base_pa + load_pa, None, 1000)
@@ -324,7 +340,13 @@ def drained_oedometric_modulus(sim, base_pa: float, load_pa: float) -> float:
         if prev is not None and abs(s_now - prev) <= 2e-3 * abs(s_now):
             break
         prev = s_now
-    return load_pa / ((H0 - wl.height) / H0)
+    E_oed = load_pa / ((H0 - wl.height) / H0)
+    if probe is None:
+        return E_oed
+    probe._update_geo_positions(probe.geo)
+    probe.geo.update_areas()
+    b = (vp0 - float(probe.geo.area.sum())) / (a0 - float(wl.area))
+    return E_oed, b
 
 
 def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, seed=0):
@@ -334,7 +356,7 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
     W = wl.width
     # oedometric modulus: a drained (dry) load step of the same size on a copy of the state
     state = sim.state_dict()
-    E_oed = drained_oedometric_modulus(sim, base, load_pa)
+    E_oed, b = drained_oedometric_modulus(sim, base, load_pa, volume_coupling=True)
     sim.load_state_dict(state)
     sim._forces_valid = False
     fl = add_fluid(sim, fluid, boundary={"y_max": "drained"}, drained_pressure={"y_max": 0.0})
@@ -345,10 +367,11 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
     # drainage length: from the base to the centroid layer of the drained (Dirichlet) top pores
     top = fl.fixed
     H = float(np.average(fl.geo.centroids()[top, 1], weights=fl.geo.area[top]) - wl.pos[2])
-    c = (k / fl.mu) / (1.0 / E_oed + 1.0 / M)
+    # storage: the pore area lost per unit strain is b (not 1: overlap lenses), fluid compressibility 1/M
+    c = (k / fl.mu) / (b / E_oed + 1.0 / M)
     Tc = H * H / c
     s_inf = load_pa * H_box / E_oed
-    B = M / (M + E_oed)
+    B = b * M / (b * M + E_oed)
     y0 = wl.pos[3]
     y_deep = wl.pos[2] + 0.15 * H
     rec = {"t": [], "settle": [], "p_deep": [], "sigma_total": []}
@@ -367,15 +390,15 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
     _load_top(sim, base + load_pa, cb, n, every=max(1, n // 400))
     rec = {kk: np.asarray(v) for kk, v in rec.items()}
     Tv = rec["t"] / Tc
-    # instantaneous (undrained) settlement s_u = q H / (E_oed + M); then Terzaghi between s_u and s_inf
-    s_u = load_pa * H_box / (E_oed + M)
+    # instantaneous (undrained) settlement s_u = q H / (E_oed + b M); then Terzaghi between s_u and s_inf
+    s_u = load_pa * H_box / (E_oed + b * M)
     ana = s_u + (s_inf - s_u) * terzaghi_degree(Tv)
     sel = Tv >= 0.02
     err = float(np.max(np.abs(rec["settle"][sel] - ana[sel])) / s_inf) if sel.any() else float("nan")
     early = (Tv > 0.0) & (Tv < 0.01)
     p_deep0 = float(rec["p_deep"][early].max()) if early.any() else float("nan")
     return dict(rec, Tv=Tv, analytic=ana, err=err, E_oed=E_oed, k=k, M=M, phi=phi, c=c, Tc=Tc, s_inf=s_inf,
-                B=B, p_deep0=p_deep0, load=load_pa, H=H)
+                B=B, p_deep0=p_deep0, load=load_pa, H=H, volume_coupling=b)
 
 
 def _load_top(sim, target_pa, cb, n_steps, k_total=None, every=100, gain=0.2):

@@ -15,7 +15,9 @@ Stages (each checkpointed, so ``run --resume OUT`` continues after the last fini
 3. ``continuum``: a P2-P1 column of the box height ``H_box`` (laterally confined, load ``q`` on a drained top).
    The grain column's drained boundary is the centroid layer of the top pores, at height ``H`` (< ``H_box``), so
    the continuum column has two layers: the bulk ``[0, H]`` and a drained cap ``[H, H_box]`` (same stiffness,
-   ``cap_permeability_factor`` times more permeable).  c = (k/mu) / (1/E_oed + 1/M), Tv = c t / H^2.
+   ``cap_permeability_factor`` times more permeable).  c = (k/mu) / (b/E_oed + 1/M), Tv = c t / H^2, with b the
+   pore area lost per unit volumetric strain in the same dry step (``fluid_job.drained_oedometric_modulus``: < 1,
+   the contact lenses grow; the continuum gets alpha = 1, k/b and b M, the same c, B and s_final).
 4. ``grainscale``: the same packing with the pore fluid, the top pores drained, the load stepped on the top wall
    (load-controlled servo, ``fluid_job._load_top``); settlement of the top wall and area-weighted pore pressure in
    horizontal slabs at the profile times.
@@ -140,7 +142,7 @@ def measure_parameters(pstate: dict, packing: dict, fluid: dict, load_pa: float)
 
     sim = restore_packing(pstate, packing)
     base = packing["compaction_stress_pa"]
-    E_oed = drained_oedometric_modulus(sim, base, load_pa)
+    E_oed, b = drained_oedometric_modulus(sim, base, load_pa, volume_coupling=True)
     sim = restore_packing(pstate, packing)
     wl = sim.boundary
     fl = add_fluid(sim, fluid, boundary={"y_max": "drained"}, drained_pressure={"y_max": 0.0})
@@ -149,8 +151,8 @@ def measure_parameters(pstate: dict, packing: dict, fluid: dict, load_pa: float)
     top = fl.fixed
     H = float(np.average(fl.geo.centroids()[top, 1], weights=fl.geo.area[top]) - wl.pos[2])
     return dict(E_oed_pa=float(E_oed), permeability_m2=float(k), porosity=phi, M_pa=float(fl.kf / phi),
-                alpha=1.0, H_m=H, H_box_m=float(wl.pos[3] - wl.pos[2]), W_m=float(wl.width), dt_s=float(sim.dt),
-                viscosity_pa_s=float(fl.mu))
+                alpha=1.0, volume_coupling=float(b), H_m=H, H_box_m=float(wl.pos[3] - wl.pos[2]),
+                W_m=float(wl.width), dt_s=float(sim.dt), viscosity_pa_s=float(fl.mu))
 
 
 def _spread_sample(packing, fluid, load_pa, seed):
@@ -159,10 +161,12 @@ def _spread_sample(packing, fluid, load_pa, seed):
 
 
 def derived(par: dict) -> dict:
-    """c, Tc = H^2/c, s_final = q H_box / E_oed, B = M/(M + E_oed) of the measured parameters."""
+    """c = (k/mu) / (b/E_oed + 1/M), Tc = H^2/c, B = b M/(b M + E_oed) of the measured parameters (b: pore area
+    lost per unit volumetric strain, ``volume_coupling``; 1 where not measured)."""
     E, M = par["E_oed_pa"], par["M_pa"]
-    c = (par["permeability_m2"] / par["viscosity_pa_s"]) / (1.0 / E + 1.0 / M)
-    return dict(c_m2_s=c, Tc_s=par["H_m"] ** 2 / c, B=M / (M + E))
+    b = par.get("volume_coupling", 1.0)
+    c = (par["permeability_m2"] / par["viscosity_pa_s"]) / (b / E + 1.0 / M)
+    return dict(c_m2_s=c, Tc_s=par["H_m"] ** 2 / c, B=b * M / (b * M + E))
 
 
 def schedule(par: dict, cfg: dict) -> dict:
@@ -183,9 +187,13 @@ def continuum_column(par: dict, load_pa: float, cfg: dict, ny=None, growth=None,
 
     E = par["E_oed_pa"]
     G = E / 4.0
-    mk = dict(K=E - G, G=G, alpha=par["alpha"], M=par["M_pa"], viscosity=par["viscosity_pa_s"], dim=2)
-    bulk = BiotMaterial.from_moduli(permeability=par["permeability_m2"], **mk)
-    cap = BiotMaterial.from_moduli(permeability=par["permeability_m2"] * cfg["cap_permeability_factor"], **mk)
+    # the grain model expels b (volume_coupling) of fluid per unit strain while its stress side keeps alpha = 1;
+    # a symmetric Biot material with the same consolidation (c = (k/mu)/(b/E + 1/M), B = b M/(b M + E), same
+    # s_final) is alpha = 1 with k/b and b M
+    b = par.get("volume_coupling", 1.0)
+    mk = dict(K=E - G, G=G, alpha=par["alpha"], M=par["M_pa"] * b, viscosity=par["viscosity_pa_s"], dim=2)
+    bulk = BiotMaterial.from_moduli(permeability=par["permeability_m2"] / b, **mk)
+    cap = BiotMaterial.from_moduli(permeability=par["permeability_m2"] / b * cfg["cap_permeability_factor"], **mk)
     H, Hb = par["H_m"], par["H_box_m"]
     mesh = meshes.layered_bed(par["W_m"], [H, Hb - H], nx=cfg["nx"], ny_per_layer=[ny or cfg["ny"],
                                                                                        cfg["cap_cells"]])
@@ -607,7 +615,8 @@ def report(h5, rep) -> None:
             ["porosity", a["porosity"], a["porosity_std"], "-"],
             ["M = Kf/phi", a["M_pa"], a["M_pa_std"], "Pa"],
             ["alpha (rigid grains)", a["alpha"], "n/a", "-"],
-            ["c = (k/mu)/(1/E_oed + 1/M)", a["c_m2_s"], "n/a", "m^2/s"],
+            ["b (pore area lost per unit strain)", a.get("volume_coupling", 1.0), "n/a", "-"],
+            ["c = (k/mu)/(b/E_oed + 1/M)", a["c_m2_s"], "n/a", "m^2/s"],
             ["H (drainage length)", a["H_m"], "n/a", "m"], ["H_box", a["H_box_m"], "n/a", "m"],
             ["s_final = q H_box / E_oed", a["s_final_m"], "n/a", "m"], ["load q", a["load_pa"], "n/a", "Pa"]]
     rep.table(f"Parameters measured on the column's packing (std over {int(a['n_seeds'])} packing seeds; "
