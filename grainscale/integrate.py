@@ -196,6 +196,65 @@ def drift_parallel(pos, vel, theta, omega, disp, dt, periodic, L, nchunk):
     return m
 
 
+@njit(cache=True, parallel=True)
+def kick_drift_reset_parallel(vel, omega, force, torque, mass, inertia, fixed, hdt, a, c, pos, theta, disp, dt,
+                              periodic, L, gx, gy, kout, nchunk):
+    """``kick_parallel`` + ``drift_parallel`` + ``reset_forces_parallel`` in one parallel region (one fork-join
+    instead of three: each wakes the sleeping OpenMP threads, which costs ~0.1 ms on some machines).  Per grain
+    the same arithmetic in the same order; the same chunks, so the same reductions.  kout = [dissipation, max
+    |v|^2, argmax]; returns max |disp|^2."""
+    N = mass.shape[0]
+    chunk = (N + nchunk - 1) // nchunk
+    cst = np.zeros((nchunk, 4))
+    for ch in prange(nchunk):
+        diss = 0.0
+        vmax = 0.0
+        arg = -1
+        m = 0.0
+        for i in range(ch * chunk, min(N, (ch + 1) * chunk)):
+            if not fixed[i]:
+                d, v2 = _kick1(i, vel, omega, force, torque, mass, inertia, hdt, a, c)
+                diss += d
+                if v2 > vmax or v2 != v2:
+                    vmax = v2
+                    arg = i
+            dxv = vel[i, 0] * dt
+            dyv = vel[i, 1] * dt
+            if periodic:
+                x = pos[i, 0]
+                y = pos[i, 1]
+                pos[i, 0] = x + dxv + dt * (L[0, 0] * x + L[0, 1] * y)
+                pos[i, 1] = y + dyv + dt * (L[1, 0] * x + L[1, 1] * y)
+            else:
+                pos[i, 0] += dxv
+                pos[i, 1] += dyv
+            theta[i] += dt * omega[i]
+            disp[i, 0] += dxv
+            disp[i, 1] += dyv
+            d2 = disp[i, 0] * disp[i, 0] + disp[i, 1] * disp[i, 1]
+            if d2 > m or d2 != d2:
+                m = d2
+            force[i, 0] = mass[i] * gx
+            force[i, 1] = mass[i] * gy
+            torque[i] = 0.0
+        cst[ch, 0] = diss
+        cst[ch, 1] = vmax
+        cst[ch, 2] = arg
+        cst[ch, 3] = m
+    kout[0] = 0.0
+    kout[1] = 0.0
+    kout[2] = -1
+    m = 0.0
+    for ch in range(nchunk):
+        kout[0] += cst[ch, 0]
+        if cst[ch, 1] > kout[1] or cst[ch, 1] != cst[ch, 1]:
+            kout[1] = cst[ch, 1]
+            kout[2] = cst[ch, 2]
+        if cst[ch, 3] > m or cst[ch, 3] != cst[ch, 3]:
+            m = cst[ch, 3]
+    return m
+
+
 def critical_dt(mass, inertia, radius, kn, ks, beta=0.0) -> float:
     """sqrt(m_min / k_max) over translation (k_n) and rotation (I/(k_s r^2)), reduced for viscous damping
     by (sqrt(1 + beta^2) - beta) (Hughes 1987 / Belytschko: critical step of a damped oscillator)."""
@@ -211,7 +270,7 @@ def critical_dt(mass, inertia, radius, kn, ks, beta=0.0) -> float:
 # Python dispatch of ~10 kernels per step costs ~100 us, which dominates small systems; this loop returns to
 # Python only when it is done, when the Verlet list must be rebuilt, or when the run went unstable.
 # ---------------------------------------------------------------------------------------------------------
-from .contacts import _fast_blocks_parallel, _fast_serial_body, _serial_body  # noqa: E402
+from .contacts import _fast_blocks_parallel, _fast_range, _fast_serial_body, _serial_body  # noqa: E402
 from .walls import wall_forces  # noqa: E402
 
 
@@ -317,6 +376,70 @@ def run_fused(nsteps, pos, vel, force, radius, mass, inertia, theta, omega, torq
     return nsteps, 0
 
 
+@njit(cache=True, parallel=True, error_model="numpy")
+def _blocks_kick_parallel(pos, vel, omega, radius, mass, inertia, fixed, a, b, hist, fn_out, par, h, hinv, L, dt,
+                          force, torque, stats, boff, nblk, hdt, damp_a, damp_c, kout, edge, edge_idx):
+    """``contacts._fast_blocks_parallel`` followed by the closing half kick, in one parallel region: grain
+    block t's thread, once its pairs are done, kicks the grains of block t that no straddling pair touches
+    (``edge[i]`` False; their forces are then final); the straddling pairs and the kick of their grains
+    (``edge_idx``) run serially afterwards.  Only for scenes whose forces are complete after the contacts
+    (no walls).  Per grain the same arithmetic as ``kick``; kout = [dissipation, max |v|^2, argmax]."""
+    N = mass.shape[0]
+    cst = np.zeros((nblk + 1, 8))
+    kst = np.zeros((nblk + 1, 3))
+    for t in prange(nblk):
+        _fast_range(boff[t], boff[t + 1], pos, vel, omega, radius, mass, a, b, hist, fn_out, par, h, hinv, L, dt,
+                    force, torque, cst[t])
+        diss = 0.0
+        vmax = 0.0
+        arg = -1
+        for i in range((t * N + nblk - 1) // nblk, ((t + 1) * N + nblk - 1) // nblk):
+            if fixed[i] or edge[i]:
+                continue
+            d, v2 = _kick1(i, vel, omega, force, torque, mass, inertia, hdt, damp_a, damp_c)
+            diss += d
+            if v2 > vmax or v2 != v2:
+                vmax = v2
+                arg = i
+        kst[t, 0] = diss
+        kst[t, 1] = vmax
+        kst[t, 2] = arg
+    _fast_range(boff[nblk], boff[nblk + 1], pos, vel, omega, radius, mass, a, b, hist, fn_out, par, h, hinv, L, dt,
+                force, torque, cst[nblk])
+    diss = 0.0
+    vmax = 0.0
+    arg = -1
+    for q in range(edge_idx.shape[0]):
+        i = edge_idx[q]
+        if fixed[i]:
+            continue
+        d, v2 = _kick1(i, vel, omega, force, torque, mass, inertia, hdt, damp_a, damp_c)
+        diss += d
+        if v2 > vmax or v2 != v2:
+            vmax = v2
+            arg = i
+    kst[nblk, 0] = diss
+    kst[nblk, 1] = vmax
+    kst[nblk, 2] = arg
+    stats[:] = 0.0
+    stats[3] = -1
+    kout[0] = 0.0
+    kout[1] = 0.0
+    kout[2] = -1
+    for c in range(nblk + 1):
+        stats[0] += cst[c, 0]
+        stats[1] += cst[c, 1]
+        if cst[c, 2] > stats[2] or cst[c, 2] != cst[c, 2]:
+            stats[2] = cst[c, 2]
+            stats[3] = cst[c, 3]
+        stats[4] += cst[c, 4]
+        stats[5] += cst[c, 5]
+        kout[0] += kst[c, 0]
+        if kst[c, 1] > kout[1] or kst[c, 1] != kst[c, 1]:
+            kout[1] = kst[c, 1]
+            kout[2] = kst[c, 2]
+
+
 @njit(cache=True, error_model="numpy")
 def run_fused_parallel(nsteps, pos, vel, force, radius, mass, inertia, theta, omega, torque, fixed, disp,
               a, b, hist, fn, par, periodic, h, hdot, dt, gx, gy, damp_a, damp_c,
@@ -329,9 +452,14 @@ def run_fused_parallel(nsteps, pos, vel, force, radius, mass, inertia, theta, om
     hinv = np.zeros((2, 2))      # stays 0 outside a periodic cell: the pair kernel's minimum image is then off
     L = np.zeros((2, 2))
     lengths = np.empty(4)
+    # grains touched by a pair straddling two blocks: kicked after the serial tail of those pairs
+    N = mass.shape[0]
+    edge = np.zeros(N, dtype=np.bool_)
+    for k in range(boff[nblk], boff[nblk + 1]):
+        edge[a[k]] = True
+        edge[b[k]] = True
+    edge_idx = np.nonzero(edge)[0]
     for s in range(nsteps):
-        kick_parallel(vel, omega, force, torque, mass, inertia, fixed, hdt, damp_a, damp_c, kout, nchunk)
-        energy[2] += kout[0]
         if periodic:
             det = h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0]
             hinv[0, 0] = h[1, 1] / det
@@ -341,7 +469,10 @@ def run_fused_parallel(nsteps, pos, vel, force, radius, mass, inertia, theta, om
             for i in range(2):
                 for j in range(2):
                     L[i, j] = hdot[i, 0] * hinv[0, j] + hdot[i, 1] * hinv[1, j]
-        md2 = drift_parallel(pos, vel, theta, omega, disp, dt, periodic, L, nchunk)
+        # opening half kick, drift and force reset in one parallel region
+        md2 = kick_drift_reset_parallel(vel, omega, force, torque, mass, inertia, fixed, hdt, damp_a, damp_c, pos,
+                                        theta, disp, dt, periodic, L, gx, gy, kout, nchunk)
+        energy[2] += kout[0]
         if periodic:
             lmax = max(max(abs(L[0, 0]), abs(L[0, 1])), max(abs(L[1, 0]), abs(L[1, 1])))
             moved[1] += lmax * dt
@@ -363,9 +494,13 @@ def run_fused_parallel(nsteps, pos, vel, force, radius, mass, inertia, theta, om
             moved[0] += vm * dt
         moved[2] += dt
         # forces at the new positions
-        reset_forces_parallel(force, torque, mass, gx, gy)
-        _fast_blocks_parallel(pos, vel, omega, radius, mass, a, b, hist, fn, par, h, hinv, L, dt, force, torque,
-                              stats, boff, nblk)
+        if has_walls:
+            _fast_blocks_parallel(pos, vel, omega, radius, mass, a, b, hist, fn, par, h, hinv, L, dt, force,
+                                  torque, stats, boff, nblk)
+        else:
+            # contacts and the closing half kick in one parallel region (forces are final after the contacts)
+            _blocks_kick_parallel(pos, vel, omega, radius, mass, inertia, fixed, a, b, hist, fn, par, h, hinv, L,
+                                  dt, force, torque, stats, boff, nblk, hdt, damp_a, damp_c, kout, edge, edge_idx)
         energy[0] += stats[0]
         energy[1] += stats[1]
         if has_walls:
@@ -387,7 +522,7 @@ def run_fused_parallel(nsteps, pos, vel, force, radius, mass, inertia, theta, om
                     v = G * (sig - wtarget[w])
                     v = max(-wmaxspeed, min(wmaxspeed, v))
                     wvel[w] = v * nrm
-        kick_parallel(vel, omega, force, torque, mass, inertia, fixed, hdt, damp_a, damp_c, kout, nchunk)
+            kick_parallel(vel, omega, force, torque, mass, inertia, fixed, hdt, damp_a, damp_c, kout, nchunk)
         energy[2] += kout[0]
         ratio = stats[2]
         if has_walls and wstats[2] > ratio:
