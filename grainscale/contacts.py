@@ -332,6 +332,22 @@ def _fast_serial_body(pos, vel, omega, radius, mass, a, b, hist, fn_out, par, h,
                 torque, stats)
 
 
+@njit(cache=True)
+def reduce_block_stats(cst, n, stats):
+    """Combine per-block contact statistics: sums of columns 0, 1, 4, 5; the largest column 2 (NaN wins, so a
+    blow-up is never hidden) with its grain index from column 3."""
+    stats[:] = 0.0
+    stats[3] = -1
+    for c in range(n):
+        stats[0] += cst[c, 0]
+        stats[1] += cst[c, 1]
+        if cst[c, 2] > stats[2] or cst[c, 2] != cst[c, 2]:
+            stats[2] = cst[c, 2]
+            stats[3] = cst[c, 3]
+        stats[4] += cst[c, 4]
+        stats[5] += cst[c, 5]
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def _fast_blocks_parallel(pos, vel, omega, radius, mass, a, b, hist, fn_out, par, h, hinv, L, dt, force, torque,
                           stats, boff, nblk):
@@ -345,16 +361,7 @@ def _fast_blocks_parallel(pos, vel, omega, radius, mass, a, b, hist, fn_out, par
                     force, torque, cst[t])
     _fast_range(boff[nblk], boff[nblk + 1], pos, vel, omega, radius, mass, a, b, hist, fn_out, par, h, hinv, L, dt,
                 force, torque, cst[nblk])
-    stats[:] = 0.0
-    stats[3] = -1
-    for c in range(nblk + 1):
-        stats[0] += cst[c, 0]
-        stats[1] += cst[c, 1]
-        if cst[c, 2] > stats[2] or cst[c, 2] != cst[c, 2]:
-            stats[2] = cst[c, 2]
-            stats[3] = cst[c, 3]
-        stats[4] += cst[c, 4]
-        stats[5] += cst[c, 5]
+    reduce_block_stats(cst, nblk + 1, stats)
 
 
 @njit(cache=True, error_model="numpy")

@@ -270,8 +270,9 @@ def critical_dt(mass, inertia, radius, kn, ks, beta=0.0) -> float:
 # Python dispatch of ~10 kernels per step costs ~100 us, which dominates small systems; this loop returns to
 # Python only when it is done, when the Verlet list must be rebuilt, or when the run went unstable.
 # ---------------------------------------------------------------------------------------------------------
-from .contacts import _fast_blocks_parallel, _fast_range, _fast_serial_body, _serial_body  # noqa: E402
-from .walls import wall_forces  # noqa: E402
+from .contacts import (_fast_blocks_parallel, _fast_range, _fast_serial_body, _serial_body,  # noqa: E402
+                       reduce_block_stats)
+from .walls import servo_wall_velocities, wall_forces  # noqa: E402
 
 
 @njit(cache=True, error_model="numpy")
@@ -336,22 +337,7 @@ def run_fused(nsteps, pos, vel, force, radius, mass, inertia, theta, omega, torq
         if has_walls:
             wall_forces(pos, vel, radius, mass, cand, wpos, wvel, kw, par[3], force, wforce, wcount, wstats)
             energy[1] += wstats[1] * dt
-            # servo (PFC): outward speed G (sigma - target), G = alpha A / (k N_c dt), clipped
-            lengths[0] = wpos[3] - wpos[2]
-            lengths[1] = lengths[0]
-            lengths[2] = wpos[1] - wpos[0]
-            lengths[3] = lengths[2]
-            for w in range(4):
-                if wmode[w] == 1:
-                    ax = 0 if w < 2 else 1
-                    nrm = -1.0 if (w == 0 or w == 2) else 1.0
-                    fnorm = wforce[w, ax] * nrm
-                    sig = fnorm / lengths[w]
-                    nc = max(wcount[w], 1)
-                    G = walpha * lengths[w] / (kw * nc * dt)
-                    v = G * (sig - wtarget[w])
-                    v = max(-wmaxspeed, min(wmaxspeed, v))
-                    wvel[w] = v * nrm
+            servo_wall_velocities(wpos, wvel, wmode, wtarget, walpha, wmaxspeed, kw, wforce, wcount, dt, lengths)
         kick(vel, omega, force, torque, mass, inertia, fixed, hdt, damp_a, damp_c, kout)
         energy[2] += kout[0]
         ratio = stats[2]
@@ -421,19 +407,11 @@ def _blocks_kick_parallel(pos, vel, omega, radius, mass, inertia, fixed, a, b, h
     kst[nblk, 0] = diss
     kst[nblk, 1] = vmax
     kst[nblk, 2] = arg
-    stats[:] = 0.0
-    stats[3] = -1
+    reduce_block_stats(cst, nblk + 1, stats)
     kout[0] = 0.0
     kout[1] = 0.0
     kout[2] = -1
     for c in range(nblk + 1):
-        stats[0] += cst[c, 0]
-        stats[1] += cst[c, 1]
-        if cst[c, 2] > stats[2] or cst[c, 2] != cst[c, 2]:
-            stats[2] = cst[c, 2]
-            stats[3] = cst[c, 3]
-        stats[4] += cst[c, 4]
-        stats[5] += cst[c, 5]
         kout[0] += kst[c, 0]
         if kst[c, 1] > kout[1] or kst[c, 1] != kst[c, 1]:
             kout[1] = kst[c, 1]
@@ -506,22 +484,7 @@ def run_fused_parallel(nsteps, pos, vel, force, radius, mass, inertia, theta, om
         if has_walls:
             wall_forces(pos, vel, radius, mass, cand, wpos, wvel, kw, par[3], force, wforce, wcount, wstats)
             energy[1] += wstats[1] * dt
-            # servo (PFC): outward speed G (sigma - target), G = alpha A / (k N_c dt), clipped
-            lengths[0] = wpos[3] - wpos[2]
-            lengths[1] = lengths[0]
-            lengths[2] = wpos[1] - wpos[0]
-            lengths[3] = lengths[2]
-            for w in range(4):
-                if wmode[w] == 1:
-                    ax = 0 if w < 2 else 1
-                    nrm = -1.0 if (w == 0 or w == 2) else 1.0
-                    fnorm = wforce[w, ax] * nrm
-                    sig = fnorm / lengths[w]
-                    nc = max(wcount[w], 1)
-                    G = walpha * lengths[w] / (kw * nc * dt)
-                    v = G * (sig - wtarget[w])
-                    v = max(-wmaxspeed, min(wmaxspeed, v))
-                    wvel[w] = v * nrm
+            servo_wall_velocities(wpos, wvel, wmode, wtarget, walpha, wmaxspeed, kw, wforce, wcount, dt, lengths)
             kick_parallel(vel, omega, force, torque, mass, inertia, fixed, hdt, damp_a, damp_c, kout, nchunk)
         energy[2] += kout[0]
         ratio = stats[2]

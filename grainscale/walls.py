@@ -70,6 +70,27 @@ def candidates(pos, radius, wpos, skin) -> np.ndarray:
     return np.nonzero(gap - radius < skin)[0].astype(np.int64)
 
 
+@njit(cache=True)
+def servo_wall_velocities(wpos, wvel, wmode, wtarget, walpha, wmaxspeed, kw, wforce, wcount, dt, lengths):
+    """Compiled PFC servo for the stress-controlled walls (``wmode == 1``): outward speed G (sigma - target),
+    G = alpha A / (k N_c dt), clipped to ``wmaxspeed``; ``lengths`` is (4,) scratch for the wall lengths."""
+    lengths[0] = wpos[3] - wpos[2]
+    lengths[1] = lengths[0]
+    lengths[2] = wpos[1] - wpos[0]
+    lengths[3] = lengths[2]
+    for w in range(4):
+        if wmode[w] == 1:
+            ax = 0 if w < 2 else 1
+            nrm = -1.0 if (w == 0 or w == 2) else 1.0
+            fnorm = wforce[w, ax] * nrm
+            sig = fnorm / lengths[w]
+            nc = max(wcount[w], 1)
+            G = walpha * lengths[w] / (kw * nc * dt)
+            v = G * (sig - wtarget[w])
+            v = max(-wmaxspeed, min(wmaxspeed, v))
+            wvel[w] = v * nrm
+
+
 def servo(walls, kw, dt) -> None:
     """Set the velocity of the stress-controlled walls from their stress error (PFC servo)."""
     sig = walls.stress()
