@@ -27,7 +27,7 @@ def one(scene, mj, solver):
 
     pk, m, cfg = scene["packing"], scene["multiscale"], scene["continuum"]
     fluid = dict(scene["fluid"], solver=solver)
-    pst, t_pack = timed(lambda: mj.make_packing(pk, scene["run"]["seed"]))
+    pst, t_pack = timed(lambda: mj.make_packing(pk, scene["run"]["seed"], mj._preload_pa(m)))
     par, t_par = timed(lambda: mj.measure_parameters(pst, pk, fluid, m["load_pa"]))
     sch = mj.schedule(par, m)
     times = mj.continuum_times(par, sch, cfg)
@@ -70,7 +70,7 @@ def main():
     print(f"grain-scale time direct / lu-pcg: {ratio:.2f}")
     # continuum resolution: error of the continuum settlement vs the finest, against its cost
     pk, m, cfg = scene["packing"], scene["multiscale"], scene["continuum"]
-    pst = mj.make_packing(pk, 0)
+    pst = mj.make_packing(pk, 0, mj._preload_pa(m))
     par = mj.measure_parameters(pst, pk, scene["fluid"], m["load_pa"])
     sch = mj.schedule(par, m)
     times = mj.continuum_times(par, sch, cfg)

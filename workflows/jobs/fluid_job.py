@@ -13,14 +13,18 @@ report, Subtask 4.1, Figures 4-7).  Each builds a compacted packing (random plac
   against the 1D diffusion series ``p/p1 = 1 - sum 4/((2n+1) pi) sin((2n+1) pi x/(2L)) exp(-(2n+1)^2 pi^2 D t/(4L^2))``
   (sealed far end), ``D = k M / mu`` with k from a steady Darcy solve on the same network and ``M = Kf / phi``.
   Check: relative L2 error <= 5 %.
-* ``consolidation``: drained top, step load on the top wall (load-controlled by a servo whose gain is set by the
-  contact stiffness of the wall's grains), Terzaghi with ``c = (k/mu) / (b/E_oed + 1/M)`` from E_oed measured by a drained
+* ``consolidation``: the packing is first preloaded to ``base + preload_ratio * load`` and unloaded
+  (``overconsolidate``: the test then runs on the nearly elastic reloading branch); drained top, step load on the
+  top wall (load-controlled by a PI servo whose gain is set by the contact stiffness of the wall's grains), Terzaghi with ``c = (k/mu) / (b/E_oed + 1/M)`` from E_oed measured by a drained
   load step on the same packing and k from a steady Darcy solve.  ``b = d(pore area) / d(box area)`` is measured in
   the same dry step: the network's pore area is the void (overlap lenses added back), so a compression shrinks the
   box by more than the pore space (the lenses grow; ~11 % at kn/p = 100, upscaling.rve), while the fluid force
   (chord rule) keeps alpha = 1 on the stress side.  The fluid expelled per unit strain is therefore b, not 1.
-  Checks: settlement error <= 5 % of the final settlement for Tv >= 0.02, deep pore pressure within 2.5 % of the
-  load right after loading.
+  Checks: settlement error <= 5 % of the final settlement for Tv >= 0.02; deep pore pressure (area average over
+  the lowest 15 % of the drainage length) right after loading within 2.5 % of the load of B q, "right after" being
+  the window where Terzaghi's band-averaged pressure is still >= 0.99 B q (Tv < ~0.06), in which the grain
+  column's pressure plateaus once the mechanical loading transient is over.  The whole pressure curve against
+  Terzaghi (``p_analytic``) is stored and its largest deviation over Tv >= 0.02 reported (``p_curve_err``).
 """
 from __future__ import annotations
 
@@ -81,6 +85,10 @@ CONS = Section("consolidation", [
     Key("t_end_tc", "float", 1.0, "duration in units of H^2 / c", lo=0.0, lo_open=True),
     Key("max_steps", "int", 60000, "cap on DEM steps", lo=100),
     Key("tolerance", "float", 0.05, "settlement error tolerance (fraction of the final settlement)", lo=0.0),
+    Key("preload_ratio", "float", 1.5, "preload above the base stress before the test, in units of the load "
+        "(0 = none: the test then starts on the virgin compression branch)", lo=0.0, hi=100.0),
+    Key("pressure_tolerance", "float", 0.025, "deep pore pressure after loading vs B * load, fraction of the "
+        "load", lo=0.0),
 ])
 
 
@@ -110,6 +118,31 @@ def dense_packing(grains=300, radius_m=1e-4, polydispersity=0.2, aspect=1.0, com
     for k in range(4):
         w.set_velocity(k, 0.0)
     # relax at fixed walls, then start from rest (a fluid added later sees no residual motion)
+    for _ in range(20):
+        sim.step(200)
+        if sim.unbalanced_force_ratio() < 1e-3:
+            break
+    sim.grains.vel[:] = 0.0
+    sim.grains.omega[:] = 0.0
+    return sim
+
+
+def overconsolidate(sim, base_pa: float, peak_pa: float, steps: int = 3000):
+    """Preload the top wall of a packing made by ``dense_packing`` to ``peak_pa``, unload to ``base_pa`` (servo
+    of ``_load_top``, ``steps`` DEM steps each), fix the walls, relax and start from rest.
+
+    Why: a freshly compacted packing sits on its virgin compression branch, where a small load increment makes
+    contacts slide and the skeleton contract at constant effective stress; under undrained loading that
+    contraction pressurises the pore fluid beyond the load (observed: deep pressure 1.09-1.15 x the load on the
+    default consolidation packing), which no elastic theory (Terzaghi, Biot) describes.  On the reloading branch
+    below a previous peak the skeleton responds nearly elastically, as in a laboratory oedometer test on a
+    preconsolidated sample."""
+    if peak_pa <= base_pa:
+        return sim
+    _load_top(sim, peak_pa, None, steps)
+    _load_top(sim, base_pa, None, steps)
+    for k in range(4):
+        sim.boundary.set_velocity(k, 0.0)
     for _ in range(20):
         sim.step(200)
         if sim.unbalanced_force_ratio() < 1e-3:
@@ -316,8 +349,10 @@ def run_uniaxial(packing: dict, fluid: dict, pressure_pa, t_end_tc, n_steps, see
 def drained_oedometric_modulus(sim, base_pa: float, load_pa: float, volume_coupling: bool = False):
     """E_oed = load / vertical strain of a dry load step ``base -> base + load`` on the top wall of ``sim``.
 
-    Loads in blocks of 1000 steps until the settlement changes by less than 0.2 % per block (the dry packing
-    creeps under the servo), at most 60 blocks.  Moves ``sim``: pass a copy or restore its state afterwards.
+    Loads in blocks of 1000 steps until the settlement changes by less than 0.2 % per block, at most 60 blocks
+    (with the PI servo of ``_load_top`` it settles within 3 blocks).  A single step, not a slow ramp: on the
+    default consolidation packing a 10-increment ramp gave a 2.5 % stiffer modulus, and the coupled column's
+    late-time settlement follows the single-step value.  Moves ``sim``: pass a copy or restore its state afterwards.
 
     ``volume_coupling=True`` returns ``(E_oed, b)`` with ``b = -d(pore area) / -d(box area)`` over the same step,
     the pore area of the fluid's pore network (``FluidEffect`` geometry, the void with the overlap lenses added
@@ -349,10 +384,21 @@ def drained_oedometric_modulus(sim, base_pa: float, load_pa: float, volume_coupl
     return E_oed, b
 
 
-def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, seed=0):
+def terzaghi_pressure(Tv, z_lo, z_hi, n_z=31, n_terms=200):
+    """Terzaghi's excess pore pressure / initial pressure, averaged over the depth band ``z_lo <= z/H <= z_hi``
+    (z from the drained face, sealed base at z = H): ``sum 2/M sin(M z/H) exp(-M^2 Tv)``, ``M = (2m+1) pi/2``."""
+    Tv = np.atleast_1d(np.asarray(Tv, dtype=float))
+    zs = np.linspace(z_lo, z_hi, n_z)
+    m = (2 * np.arange(n_terms) + 1) * math.pi / 2
+    band = np.sin(np.outer(zs, m)).mean(axis=0) * 2 / m            # (n_terms,)
+    return np.exp(-np.outer(Tv, m * m)) @ band
+
+
+def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, seed=0, preload_ratio=1.5):
     sim = dense_packing(**packing, seed=seed)
     wl = sim.boundary
     base = packing["compaction_stress_pa"]
+    overconsolidate(sim, base, base + preload_ratio * load_pa)
     W = wl.width
     # oedometric modulus: a drained (dry) load step of the same size on a copy of the state
     state = sim.state_dict()
@@ -374,7 +420,7 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
     B = b * M / (b * M + E_oed)
     y0 = wl.pos[3]
     y_deep = wl.pos[2] + 0.15 * H
-    rec = {"t": [], "settle": [], "p_deep": [], "sigma_total": []}
+    rec = {"t": [], "settle": [], "p_deep": [], "sigma_total": [], "pore_area": [], "box_area": []}
     n = min(max_steps, int(math.ceil(t_end_tc * Tc / sim.dt)))
     kstiff = (E_oed + M) / H * W
 
@@ -386,6 +432,8 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
         deep = fl.geo.centroids()[:, 1] < y_deep      # recomputed: the network may have been rebuilt
         rec["p_deep"].append(float(np.average(fl.p[deep], weights=fl.geo.area[deep])))
         rec["sigma_total"].append(float(wl.stress()[3]))
+        rec["pore_area"].append(float(fl.geo.area.sum()))
+        rec["box_area"].append(float(wl.area))
 
     _load_top(sim, base + load_pa, cb, n, every=max(1, n // 400))
     rec = {kk: np.asarray(v) for kk, v in rec.items()}
@@ -395,23 +443,41 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
     ana = s_u + (s_inf - s_u) * terzaghi_degree(Tv)
     sel = Tv >= 0.02
     err = float(np.max(np.abs(rec["settle"][sel] - ana[sel])) / s_inf) if sel.any() else float("nan")
-    early = (Tv > 0.0) & (Tv < 0.01)
+    # deep pressure: Terzaghi averaged over the same band (the lowest 15 % of the drainage length)
+    p_ana = B * load_pa * terzaghi_pressure(Tv, 0.85, 1.0)
+    # "right after loading": the window in which Terzaghi's deep pressure is still >= 99 % of B q (Tv < ~0.06);
+    # the DEM pressure rises over the mechanical loading transient, so its plateau (maximum) in that window
+    early = (Tv > 0.0) & (p_ana >= 0.99 * B * load_pa)
     p_deep0 = float(rec["p_deep"][early].max()) if early.any() else float("nan")
-    return dict(rec, Tv=Tv, analytic=ana, err=err, E_oed=E_oed, k=k, M=M, phi=phi, c=c, Tc=Tc, s_inf=s_inf,
-                B=B, p_deep0=p_deep0, load=load_pa, H=H, volume_coupling=b)
+    p_curve_err = float(np.max(np.abs(rec["p_deep"][sel] - p_ana[sel])) / load_pa) if sel.any() else float("nan")
+    return dict(rec, Tv=Tv, analytic=ana, p_analytic=p_ana, err=err, E_oed=E_oed, k=k, M=M, phi=phi, c=c, Tc=Tc,
+                s_inf=s_inf, B=B, p_deep0=p_deep0, p_curve_err=p_curve_err, load=load_pa, H=H, volume_coupling=b,
+                preload_ratio=preload_ratio, tv_early_end=float(Tv[early].max()) if early.any() else 0.0)
 
 
-def _load_top(sim, target_pa, cb, n_steps, k_total=None, every=100, gain=0.2):
-    """Load control of the top wall: its velocity from the stress error, with a gain scaled by the total
-    (skeleton + undrained fluid) stiffness ``k_total`` (N/m per m) so that it does not overshoot."""
+def _load_top(sim, target_pa, cb, n_steps, k_total=None, every=100, gain=0.2, integral_steps=50.0):
+    """Load control of the top wall (a PI servo): its velocity from the stress error ``e = sigma - target``,
+
+        v = gain W / (k_total dt) * (e + (1 / integral_steps) * sum over past steps of e),
+
+    ``k_total`` (N/m) the stiffness the wall sees (default: the contact stiffness of one row of grains).  The
+    proportional part closes a fraction ``gain`` of the gap per step; the integral part removes the steady lag
+    of a purely proportional servo while the sample keeps settling (under consolidation that lag was 5 % of the
+    load for most of the run, so the load applied was not the step load of Terzaghi's solution).  The integral
+    is clamped so that it alone never asks for more than the wall's ``max_speed`` (no wind-up)."""
     wl = sim.boundary
     wl.set_velocity(3, 0.0)
     W = wl.width
     if k_total is None:
         k_total = sim.model.kn * max(1, int(W / (2 * float(sim.grains.radius.mean())))) / W * W
+    kp = gain * W / (k_total * sim.dt)
+    i_max = wl.max_speed / kp if integral_steps > 0 else 0.0
+    acc = 0.0
     for s in range(int(n_steps)):
         err = wl.stress()[3] - target_pa
-        v = gain * err * W / (k_total * sim.dt)
+        if integral_steps > 0:
+            acc = min(i_max, max(-i_max, acc + err / integral_steps))
+        v = kp * (err + acc)
         wl.vel[3] = float(np.clip(v, -wl.max_speed, wl.max_speed))
         sim.step(1)
         if cb is not None and s % every == 0:
@@ -466,12 +532,18 @@ def _run_uni(ctx):
 def _run_cons(ctx):
     s = ctx.scene
     c = s.get("consolidation", CONS.defaults())
-    out = run_consolidation(s["packing"], s["fluid"], c["load_pa"], c["t_end_tc"], c["max_steps"], seed=ctx.seed)
-    dp = abs(out["p_deep0"] - out["load"]) / out["load"]
+    out = run_consolidation(s["packing"], s["fluid"], c["load_pa"], c["t_end_tc"], c["max_steps"], seed=ctx.seed,
+                            preload_ratio=c["preload_ratio"])
+    dp = abs(out["p_deep0"] - out["B"] * out["load"]) / out["load"]
+    tol_p = c["pressure_tolerance"]
     _store_run(ctx, "consolidation", out, [
         ("consolidation_settlement_err", out["err"], c["tolerance"], out["err"] <= c["tolerance"],
          "max |s - s_Terzaghi| / s_inf over Tv >= 0.02"),
-        ("consolidation_deep_pressure", dp, 0.025, dp <= 0.025, "deep pore pressure after loading vs the load")])
+        ("consolidation_deep_pressure", dp, tol_p, dp <= tol_p,
+         f"deep pore pressure after loading (max over Tv <= {out['tv_early_end']:.3f}, where Terzaghi's is still "
+         f">= 0.99 B q) vs B q, B = {out['B']:.4f}")])
+    log.info("consolidation: deep pressure curve vs Terzaghi over Tv >= 0.02: max deviation %.2f %% of the load "
+             "(reported, not a check)", 100 * out["p_curve_err"])
 
 
 def _report(name, plots):

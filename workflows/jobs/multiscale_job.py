@@ -67,6 +67,9 @@ MULTI = Section("multiscale", [
     Key("spread_seeds", "ints", [], "extra packing seeds for the parameters' spread (std); [] = none", lo=0),
     Key("tolerance", "float", 0.02, "cross-check tolerance (fraction of s_final, of the load)", lo=0.0,
         lo_open=True),
+    Key("preload_ratio", "float", 1.5, "preload of the packing above its compaction stress before the tests, in "
+        "units of load_pa (0 = none; fluid_job.overconsolidate: the tests then run on the reloading branch)",
+        lo=0.0, hi=100.0),
     Key("tv_min", "float", 0.02, "settlement compared for Tv >= this", lo=0.0),
     Key("parameters", "str", "column", "which parameters feed the continuum: 'column' (measured on the column's "
         "packing: load step + Darcy) or 'rve' (small-strain RVE tests on periodic packings, K + G and k_yy)",
@@ -129,10 +132,23 @@ def restore_packing(state: dict, packing: dict):
     return sim
 
 
-def make_packing(packing: dict, seed: int) -> dict:
+def make_packing(packing: dict, seed: int, preload_pa: float = 0.0) -> dict:
     from workflows.jobs.fluid_job import dense_packing
 
-    return dense_packing(**packing, seed=seed).state_dict()
+    return preload(dense_packing(**packing, seed=seed).state_dict(), packing, preload_pa)
+
+
+def preload(pstate: dict, packing: dict, preload_pa: float) -> dict:
+    """The packing ``pstate`` preloaded by ``preload_pa`` above its compaction stress on the top wall and unloaded
+    (``fluid_job.overconsolidate``); unchanged if ``preload_pa <= 0``."""
+    if preload_pa <= 0:
+        return pstate
+    from workflows.jobs.fluid_job import overconsolidate
+
+    sim = restore_packing(pstate, packing)
+    base = packing["compaction_stress_pa"]
+    overconsolidate(sim, base, base + preload_pa)
+    return sim.state_dict()
 
 
 def measure_parameters(pstate: dict, packing: dict, fluid: dict, load_pa: float) -> dict:
@@ -155,9 +171,9 @@ def measure_parameters(pstate: dict, packing: dict, fluid: dict, load_pa: float)
                 W_m=float(wl.width), dt_s=float(sim.dt), viscosity_pa_s=float(fl.mu))
 
 
-def _spread_sample(packing, fluid, load_pa, seed):
+def _spread_sample(packing, fluid, load_pa, seed, preload_pa=0.0):
     """One extra seed's parameters (a top-level function: picklable for the process pool and Dask)."""
-    return measure_parameters(make_packing(packing, seed), packing, fluid, load_pa)
+    return measure_parameters(make_packing(packing, seed, preload_pa), packing, fluid, load_pa)
 
 
 def derived(par: dict) -> dict:
@@ -307,11 +323,16 @@ def _stage(ctx, state, name, fn):
     return state[name]
 
 
+def _preload_pa(m: dict) -> float:
+    return float(m.get("preload_ratio", 0.0)) * float(m["load_pa"])
+
+
 def stage_packing(ctx):
-    f = ctx.scene["multiscale"].get("packing_file", "")
+    m, pk = ctx.scene["multiscale"], ctx.scene["packing"]
+    f = m.get("packing_file", "")
     if f:
-        return packing_from_file(_scene_file_path(ctx, f), ctx.scene["packing"])
-    return make_packing(ctx.scene["packing"], ctx.seed)
+        return preload(packing_from_file(_scene_file_path(ctx, f), pk), pk, _preload_pa(m))
+    return make_packing(pk, ctx.seed, _preload_pa(m))
 
 
 def packing_from_file(path, packing: dict) -> dict:
@@ -353,7 +374,8 @@ def stage_parameters(ctx, pstate):
     if seeds:
         from workflows.ensemble import run_ensemble
 
-        tasks = [dict(packing=s["packing"], fluid=s["fluid"], load_pa=m["load_pa"], seed=sd) for sd in seeds]
+        tasks = [dict(packing=s["packing"], fluid=s["fluid"], load_pa=m["load_pa"], seed=sd,
+                      preload_pa=_preload_pa(m)) for sd in seeds]
         extra = run_ensemble(_spread_sample, tasks, scheduler=ctx.scheduler, progress=ctx.progress)
         for key in ("E_oed_pa", "permeability_m2", "porosity", "M_pa"):
             vals = np.array([par[key]] + [e[key] for e in extra])
@@ -804,7 +826,8 @@ def run_seafloor(ctx) -> None:
         pk = dict(s["packing"], grains=sf["grains"], radius_m=sf[f"{kind}_radius_m"])
         fluid = dict(s["fluid"], residual_aperture_m=1e-3 * sf[f"{kind}_radius_m"])
         def fn(pk=pk, fluid=fluid, i=i):
-            return measure_parameters(make_packing(pk, ctx.seed + i), pk, fluid, s["multiscale"]["load_pa"])
+            return measure_parameters(make_packing(pk, ctx.seed + i, _preload_pa(s["multiscale"])), pk, fluid,
+                                      s["multiscale"]["load_pa"])
         par[kind] = {k: float(v) for k, v in _stage(ctx, state, f"par_{kind}", fn).items()}
     mesh = meshes.from_meshio(_scene_file_path(ctx, sf["mesh"]))
     mats = {}
