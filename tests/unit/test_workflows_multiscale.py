@@ -13,6 +13,7 @@ import pytest
 
 import workflows.api as api
 import workflows.jobs.multiscale_job as mj
+import workflows.jobs.seafloor_job as sj
 from workflows.crosscheck import pressure_error, settlement_error
 
 SMALL = {"packing": {"grains": 120}, "run": {"report": True}}
@@ -172,10 +173,10 @@ def test_layered_seafloor_on_shipped_mesh_reaches_series_steady_state(tmp_path):
     # 1 % tolerance is loose; a layer with the wrong material (coarse <-> fine: k ratio ~16) misses it by > 10 %.
     from continuum import meshes
 
-    shipped = meshes.from_meshio(mj._scene_file_path(type("C", (), {"scene": {"run": {}}})(), mj.SEAFLOOR_MESH))
+    shipped = meshes.from_meshio(mj._scene_file_path(type("C", (), {"scene": {"run": {}}})(), sj.SEAFLOOR_MESH))
     assert sorted(shipped.regions) == ["coarse", "fine"]
     assert {"top", "bottom", "left", "right"} <= set(shipped.boundaries)
-    regen = mj.seafloor_mesh_meshio()
+    regen = sj.seafloor_mesh_meshio()
     np.testing.assert_allclose(shipped.mesh.p.T, regen.points[:, :2], atol=1e-12)
     out = tmp_path / "sea"
     api.run_scene("layered-seafloor", out, overrides={"seafloor": {"grains": 60}, "run": {"report": False}},

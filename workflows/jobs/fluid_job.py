@@ -599,6 +599,6 @@ JOBS = {
                                                       "p(x,t)/p1, network (solid) vs 1D diffusion (dashed), Fig. 6")])),
     "consolidation": ([PACKING, FLUID, CONS], ("packing", "fluid"), _run_cons,
                       _report("consolidation", [("Tv", ["settle", "analytic"], "settlement vs Terzaghi (Fig. 7)"),
-                                                ("Tv", ["p_deep"], "deep pore pressure"),
+                                                ("Tv", ["p_deep", "p_analytic"], "deep pore pressure vs Terzaghi (band average)"),
                                                 ("settle", ["sigma_total"], "total stress vs settlement")])),
 }

@@ -1,4 +1,4 @@
-"""Jobs ``multiscale``, ``crosscheck`` and ``cost-accuracy``: grains -> Biot parameters -> continuum column,
+"""Jobs ``multiscale`` and ``crosscheck``: grains -> Biot parameters -> continuum column,
 cross-checked against the grain-scale consolidation of the same column (issue 8).
 
 Stages (each checkpointed, so ``run --resume OUT`` continues after the last finished one):
@@ -25,14 +25,8 @@ Stages (each checkpointed, so ``run --resume OUT`` continues after the last fini
 The cross-check (``workflows.crosscheck``): settlement within ``tolerance`` of the final settlement at every
 time with Tv >= 0.02, slab pressures within ``tolerance`` of the load (issue 8: 2 %).
 
-``cost-accuracy`` runs the same column for a list of knob settings (pressure update interval of the grain-scale
-fluid, continuum cells along the column and step growth) and records each one's cross-check errors and wall
-time, against a reference (the first setting).
-
-``layered-seafloor``: a coarse and a fine packing, each measured as in stage 2, give the materials of the regions
-``coarse`` / ``fine`` of the shipped gmsh mesh ``workflows/scenes/layered-seafloor.msh`` (``write_seafloor_mesh``
-regenerates it); a gas overpressure at the base (drained top) or a sedimentation load growing on the top; fields to
-``OUT/continuum.xdmf``; check: the late-time pressure against the steady flow through the layers in series.
+The stages' building blocks are reused by ``cost_accuracy_job`` (job ``cost-accuracy``) and ``seafloor_job``
+(job ``layered-seafloor``).
 
 Resume is exact because the grain-scale pressure solve of the shipped scenes is ``direct``: the ``lu-pcg`` solver
 is not bit-reproducible from run to run (~1e-6 relative in the settlement), so with it a resumed run agrees only to
@@ -90,13 +84,6 @@ CONT = Section("continuum", [
     Key("scheme", "str", "bdf2", "time scheme", choices=("bdf2", "backward-euler")),
     Key("growth", "float", 1.2, "step growth", lo=1.0, hi=2.3),
 ], doc="the continuum column (P2-P1, scikit-fem)")
-
-COST = Section("cost_accuracy", [
-    Key("pressure_every", "ints", [1, 2, 4], "grain-scale pressure solve every n DEM steps", lo=1),
-    Key("continuum_ny", "ints", [80, 20, 5], "continuum cells along the column", lo=2),
-    Key("continuum_growth", "floats", [1.2, 1.6, 2.2], "continuum step growth", lo=1.0, hi=2.3),
-], doc="knobs swept by the cost-accuracy study (the first of each list is the reference)")
-
 
 # ------------------------------------------------------------------------------------------------ helpers
 def _flat(d: dict, prefix: str = "") -> dict:
@@ -546,74 +533,20 @@ def _xdmf(ctx, cont):
             w.write_data(float(t), point_data={"pressure": cont["pressure"][i], "displacement": u})
 
 
-# ---------------------------------------------------------------------------------------------- cost-accuracy
-def run_cost(ctx) -> None:
-    """Knob sweep: each knob varied alone from the reference; error = the cross-check errors of that run and
-    its change against the reference; cost = that stage's wall time."""
-    s = ctx.scene
-    m, cfg, ca = s["multiscale"], s["continuum"], s["cost_accuracy"]
-    state = ctx.checkpoint_load() or {}
-    pstate = _stage(ctx, state, "packing", lambda: stage_packing(ctx))
-    par = {k: float(v) for k, v in _stage(ctx, state, "parameters", lambda: stage_parameters(ctx, pstate)).items()}
-    sch = schedule(par, m)
-    tol, load = m["tolerance"], m["load_pa"]
-    rows = []   # knob id, value, wall s, settlement err, pressure err
-    grains = {}
-    for pe in ctx.progress(ca["pressure_every"], desc="grain-scale knob"):
-        key = f"grain_pe{pe}"
-        fluid = dict(s["fluid"], pressure_every=int(pe))
-        def fn(fluid=fluid):
-            from grainscale.errors import InstabilityError
+def _scene_file_path(ctx, name):
+    from pathlib import Path
 
-            t0 = time.perf_counter()
-            try:
-                g = grain_column(pstate, s["packing"], fluid, load, par, sch, m["slabs"])
-            except InstabilityError as exc:    # a knob setting past the coupling's stability: recorded, not fatal
-                log.warning("cost-accuracy: pressure_every = %d went unstable: %s", pe, exc)
-                return {"unstable": 1.0, "wall": time.perf_counter() - t0}
-            g["wall"] = time.perf_counter() - t0
-            return g
-        grains[pe] = _stage(ctx, state, key, fn)
-    ref_g = grains[ca["pressure_every"][0]]
-    if "unstable" in ref_g:
-        raise ValueError(f"[cost_accuracy] pressure_every = {ca['pressure_every'][0]}: the reference setting went "
-                         "unstable; expected a stable first value (1)")
-    times = continuum_times(par, sch, cfg)
-    conts = {}
-    for knob, vals in (("ny", ca["continuum_ny"]), ("growth", ca["continuum_growth"])):
-        for v in ctx.progress(vals, desc=f"continuum {knob}"):
-            t0 = time.perf_counter()
-            kw = {"ny": int(v)} if knob == "ny" else {"growth": float(v)}
-            _, sol, settle, s_final = continuum_column(par, load, cfg, times=times, **kw)
-            wall = time.perf_counter() - t0
-            conts[(knob, v)] = (sol, settle, s_final, wall)
-    ref_sol, ref_settle, ref_sf, _ = conts[("ny", ca["continuum_ny"][0])]
-    for pe, g in grains.items():
-        if "unstable" in g:
-            rows.append([0, pe, float(g["wall"]), -1.0, -1.0])    # -1: unstable (no error to measure)
-            continue
-        cs, cp, _ = compare(g, ref_sol.times, ref_settle, _p_at(ref_sol, par["W_m"]), par, ref_sf, load, tol,
-                            m["tv_min"])
-        rows.append([0, pe, float(g["wall"]), cs.value, cp.value])
-    for (knob, v), (sol, settle, sf, wall) in conts.items():
-        cs, cp, _ = compare(ref_g, sol.times, settle, _p_at(sol, par["W_m"]), par, sf, load, tol, m["tv_min"])
-        rows.append([1 if knob == "ny" else 2, v, wall, cs.value, cp.value])
-    arr = np.array(rows, float)
-    ctx.results.put("/cost_accuracy/runs", arr, columns="knob (0 pressure_every, 1 continuum ny, 2 continuum "
-                    "growth), value, wall s, settlement err, pressure err")
-    # the error each knob adds to the cross-check, against the reference setting, per second saved
-    ctx.results.attrs("/multiscale", **par, **derived(par))
-    for k, name in ((0, "pressure_every"), (1, "continuum_ny"), (2, "continuum_growth")):
-        sub = arr[arr[:, 0] == k]
-        ref = sub[0]
-        dse = np.where(sub[:, 3] >= 0, np.abs(sub[:, 3] - ref[3]), -1.0)
-        dpe = np.where(sub[:, 4] >= 0, np.abs(sub[:, 4] - ref[4]), -1.0)
-        ctx.results.put(f"/cost_accuracy/{name}", np.column_stack([sub[:, 1], sub[:, 2], dse, dpe]),
-                        columns="value, wall s, |d settlement err|, |d pressure err| vs the reference (-1: unstable)")
-    ref_cs = arr[0, 3]
-    ctx.results.check("cost_accuracy_reference_settlement", float(ref_cs), tol, bool(ref_cs <= tol),
-                      "reference setting's settlement cross-check error")
-    ctx.results.flush()
+    p = Path(name)
+    if p.is_absolute() and p.exists():
+        return p
+    origin = ctx.scene["run"].get("origin", "")
+    if origin and not origin.startswith("builtin:") and (Path(origin).parent / p).exists():
+        return Path(origin).parent / p
+    if p.exists():
+        return p
+    import importlib.resources
+
+    return Path(str(importlib.resources.files("workflows") / "scenes" / name))
 
 
 # ---------------------------------------------------------------------------------------------- reports
@@ -709,211 +642,8 @@ def report(h5, rep) -> None:
         rep.table("Stage wall times (s; a resumed run keeps the first run's)", ["stage", "wall s"], walls)
 
 
-def report_cost(h5, rep) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    if "cost_accuracy/runs" not in h5:
-        rep.section("Cost-accuracy", "no /cost_accuracy results")
-        return
-    arr = h5["cost_accuracy/runs"][()]
-    names = {0: "grain pressure_every", 1: "continuum ny", 2: "continuum growth"}
-    rep.section("Accuracy against cost", "Each knob varied alone from the reference (first row of each); "
-                "error -1: the setting went unstable.")
-    rep.table("Runs", ["knob", "value", "wall s", "settlement err", "pressure err"],
-              [[names[int(r[0])], r[1], r[2], r[3], r[4]] for r in arr])
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for k, n in names.items():
-        sub = arr[(arr[:, 0] == k) & (arr[:, 3] >= 0)]
-        ax.plot(sub[:, 2], sub[:, 3], "o-", label=n)
-    ax.set_xscale("log")
-    ax.set_xlabel("wall time (s)")
-    ax.set_ylabel("settlement cross-check error")
-    ax.legend()
-    rep.figure(fig, "cost_accuracy", "Cross-check settlement error against wall time per knob.")
-
-
 SECTIONS = [PACKING, FLUID, MULTI, CONT]
 JOBS = {
     "multiscale": (SECTIONS, ("packing", "fluid", "multiscale", "continuum"), run, report),
     "crosscheck": (SECTIONS, ("packing", "fluid", "multiscale", "continuum"), run, report),
-    "cost-accuracy": (SECTIONS + [COST], ("packing", "fluid", "multiscale", "continuum", "cost_accuracy"), run_cost,
-                      report_cost),
 }
-
-
-# ---------------------------------------------------------------------------------------------- layered seafloor
-SEAFLOOR_MESH = "layered-seafloor.msh"
-SEAFLOOR_LAYERS = [("coarse", 1.0), ("fine", 1.0), ("coarse", 1.0), ("fine", 1.0)]    # bottom up, m
-
-SEAFLOOR = Section("seafloor", [
-    Key("mesh", "str", SEAFLOOR_MESH, "gmsh mesh with regions 'coarse', 'fine' and boundaries top/bottom/left/"
-        "right (a built-in scene's mesh is looked up beside the built-in scenes)"),
-    Key("grains", "int", 150, "grains per layer packing", lo=10, hi=200000),
-    Key("coarse_radius_m", "float", 2e-4, "mean grain radius of the coarse layers", unit="m", lo=0.0, lo_open=True),
-    Key("fine_radius_m", "float", 5e-5, "mean grain radius of the fine layers", unit="m", lo=0.0, lo_open=True),
-    Key("loading", "str", "gas", "'gas': overpressure at the base, drained top; 'sedimentation': a load growing "
-        "at a constant rate on the drained top", choices=("gas", "sedimentation")),
-    Key("gas_overpressure_pa", "float", 1e4, "base pore overpressure (loading = gas)", unit="Pa", lo=0.0,
-        lo_open=True),
-    Key("sedimentation_rate_pa_s", "float", 0.1, "load rate on the top (loading = sedimentation)", unit="Pa/s",
-        lo=0.0, lo_open=True),
-    Key("t_end_tc", "float", 3.0, "duration in units of the series consolidation time (sum h_i/sqrt(c_i))^2",
-        lo=0.0, lo_open=True),
-    Key("n_out", "int", 30, "output times (geometric)", lo=2, hi=2000),
-], doc="a layered bed section, each layer kind upscaled from its own packing")
-
-
-def seafloor_mesh_meshio(width=4.0, layers=SEAFLOOR_LAYERS, nx=16, ny_per_layer=6):
-    """The shipped mesh, as a meshio.Mesh with gmsh physical groups (regenerate: ``write_seafloor_mesh``)."""
-    import meshio
-
-    from continuum import meshes
-
-    tm = meshes.layered_bed(width, [h for _, h in layers], nx=nx, ny_per_layer=ny_per_layer)
-    m = tm.mesh
-    kinds = sorted({k for k, _ in layers})
-    tag_of = {k: i + 1 for i, k in enumerate(kinds)}
-    ctag = np.zeros(m.nelements, np.int64)
-    for i, (k, _) in enumerate(layers):
-        ctag[tm.regions[f"layer{i}"]] = tag_of[k]
-    lines, ltag, field = [], [], {k: np.array([tag_of[k], 2]) for k in kinds}
-    for j, b in enumerate(("bottom", "top", "left", "right")):
-        f = tm.boundaries[b]
-        lines.append(m.facets[:, f].T)
-        ltag.append(np.full(len(f), 10 + j))
-        field[b] = np.array([10 + j, 1])
-    pts = np.hstack([m.p.T, np.zeros((m.nvertices, 1))])
-    return meshio.Mesh(pts, [("triangle", m.t.T.astype(np.int64)), ("line", np.vstack(lines).astype(np.int64))],
-                       cell_data={"gmsh:physical": [ctag, np.concatenate(ltag)],
-                                  "gmsh:geometrical": [ctag, np.concatenate(ltag)]}, field_data=field)
-
-
-def write_seafloor_mesh(path):
-    import meshio
-
-    meshio.write(str(path), seafloor_mesh_meshio(), file_format="gmsh22", binary=False)
-
-
-def _scene_file_path(ctx, name):
-    from pathlib import Path
-
-    p = Path(name)
-    if p.is_absolute() and p.exists():
-        return p
-    origin = ctx.scene["run"].get("origin", "")
-    if origin and not origin.startswith("builtin:") and (Path(origin).parent / p).exists():
-        return Path(origin).parent / p
-    if p.exists():
-        return p
-    import importlib.resources
-
-    return Path(str(importlib.resources.files("workflows") / "scenes" / name))
-
-
-def run_seafloor(ctx) -> None:
-    """Upscale a coarse and a fine packing, solve the layered section on the shipped gmsh mesh, write XDMF."""
-    from continuum import BiotMaterial, BiotProblem, Displacement, Drained, Traction, meshes
-    from continuum.timestepping import solve
-
-    s = ctx.scene
-    sf = s["seafloor"]
-    state = ctx.checkpoint_load() or {}
-    par = {}
-    for i, kind in enumerate(("coarse", "fine")):
-        pk = dict(s["packing"], grains=sf["grains"], radius_m=sf[f"{kind}_radius_m"])
-        fluid = dict(s["fluid"], residual_aperture_m=1e-3 * sf[f"{kind}_radius_m"])
-        def fn(pk=pk, fluid=fluid, i=i):
-            return measure_parameters(make_packing(pk, ctx.seed + i, _preload_pa(s["multiscale"])), pk, fluid,
-                                      s["multiscale"]["load_pa"])
-        par[kind] = {k: float(v) for k, v in _stage(ctx, state, f"par_{kind}", fn).items()}
-    mesh = meshes.from_meshio(_scene_file_path(ctx, sf["mesh"]))
-    mats = {}
-    for kind, p in par.items():
-        E = p["E_oed_pa"]
-        mats[kind] = BiotMaterial.from_moduli(K=0.75 * E, G=0.25 * E, alpha=1.0, M=p["M_pa"],
-                                              permeability=p["permeability_m2"], viscosity=p["viscosity_pa_s"], dim=2)
-    ys = mesh.mesh.p[1]
-    H = float(ys.max() - ys.min())
-    # layer thicknesses from the mesh: each region's share of the area / width (rectangular section)
-    W = float(np.ptp(mesh.mesh.p[0]))
-    area = {k: float(mesh.element_sizes()[idx].sum()) for k, idx in mesh.regions.items()}
-    tc = sum((area[k] / W) / math.sqrt(mats[k].c) for k in mats) ** 2
-    times = np.concatenate([[0.0], np.geomspace(1e-4 * tc, sf["t_end_tc"] * tc, sf["n_out"])])
-    if sf["loading"] == "gas":
-        pg = sf["gas_overpressure_pa"]
-        bcs = [Displacement("bottom", 1, 0.0), Displacement("left", 0, 0.0), Displacement("right", 0, 0.0),
-               Drained("bottom", pg), Drained("top", 0.0)]
-    else:
-        rate = sf["sedimentation_rate_pa_s"]
-        bcs = [Displacement("bottom", 1, 0.0), Displacement("left", 0, 0.0), Displacement("right", 0, 0.0),
-               Traction("top", normal=lambda t: -rate * t), Drained("top", 0.0)]
-    problem = BiotProblem(mesh, materials=mats, bcs=bcs)
-    sol = solve(problem, times, initial="rest", dt_max=0.02 * tc)
-    res = ctx.results
-    res.put("/continuum/time_s", np.asarray(sol.times, float), unit="s")
-    res.put("/continuum/points", np.asarray(sol.points, float), unit="m")
-    res.put("/continuum/pressure", np.asarray(sol.pressure, float), unit="Pa")
-    res.put("/continuum/displacement", np.asarray(sol.displacement, float), unit="m")
-    res.put("/continuum/cells", np.asarray(mesh.mesh.t.T, np.int64), cell_type="triangle")
-    for kind, mat in mats.items():
-        res.attrs(f"/continuum/material/{kind}", **mat.as_attrs())
-        res.attrs(f"/seafloor/{kind}", **par[kind])
-    res.attrs("/seafloor", tc_s=tc, loading=sf["loading"], height_m=H, width_m=W)
-    if sf["loading"] == "gas":
-        # late time: steady flow through layers in series; p(y) piecewise linear with slopes ~ 1/k_i.
-        # Check the pressure at mid-width along the height against it (exact for the steady state).
-        order = [(k, h) for k, h in SEAFLOOR_LAYERS]
-        R = sum(h / mats[k].permeability for k, h in order)
-        y_e, p_e, y0, p0 = [0.0], [pg], 0.0, pg
-        for k, h in order:
-            p0 -= pg * (h / mats[k].permeability) / R
-            y0 += h
-            y_e.append(y0)
-            p_e.append(p0)
-        yq = np.linspace(0.0, H, 41)
-        x = np.column_stack([np.full(len(yq), W / 2), yq])
-        p_num = np.asarray(sol.pressure_at(x, -1), float)
-        p_ex = np.interp(yq, y_e, p_e)
-        err = float(np.max(np.abs(p_num - p_ex)) / pg)
-        res.put("/seafloor/steady_pressure", np.column_stack([yq, p_num, p_ex]), columns="y m, p solved, p steady")
-        tol = 0.01
-        res.check("seafloor_steady_gas_pressure", err, tol, err <= tol,
-                  "late-time pressure vs the series-resistance steady profile, fraction of the overpressure "
-                  "(needs t_end_tc >> 1)")
-    _xdmf(ctx, dict(points=np.asarray(sol.points, float), cells=np.asarray(mesh.mesh.t.T, np.int64),
-                    time_s=np.asarray(sol.times, float), pressure=np.asarray(sol.pressure, float),
-                    displacement=np.asarray(sol.displacement, float)))
-    res.flush()
-
-
-def report_seafloor(h5, rep) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    if "seafloor" not in h5:
-        rep.section("Layered seafloor", "no /seafloor results")
-        return
-    rows = []
-    for kind in ("coarse", "fine"):
-        a = h5[f"seafloor/{kind}"].attrs
-        rows.append([kind, a["E_oed_pa"], a["permeability_m2"], a["porosity"], a["M_pa"]])
-    rep.section("Layered seafloor", "Each layer kind upscaled from its own packing; fields in OUT/continuum.xdmf.")
-    rep.table("Layer parameters", ["layer", "E_oed (Pa)", "k (m^2)", "porosity", "M (Pa)"], rows)
-    if "seafloor/steady_pressure" in h5:
-        d = h5["seafloor/steady_pressure"][()]
-        fig, ax = plt.subplots(figsize=(5, 4))
-        ax.plot(d[:, 1], d[:, 0], "-", label="solved, last time")
-        ax.plot(d[:, 2], d[:, 0], "--", label="steady series solution")
-        ax.set_xlabel("pore pressure (Pa)")
-        ax.set_ylabel("height (m)")
-        ax.legend()
-        rep.figure(fig, "seafloor_pressure", "Gas overpressure at the base: late-time pore pressure profile.")
-
-
-JOBS["layered-seafloor"] = ([PACKING, FLUID, MULTI, SEAFLOOR],
-                            ("packing", "fluid", "multiscale", "seafloor"), run_seafloor, report_seafloor)
