@@ -45,13 +45,24 @@ def test_regime_map_scene(tmp_path):
     # 2 x 2 corners of the sweep: N_f = 1.2, 0.12 (fine) and 0.012, 0.0012 (coarse); the scene's own check
     # (N_f >= 1 fractures, N_f <= 0.02 does not) must pass.  At 120 grains one coarse run misclassifies (three
     # invaded throats, one opened at the wall), so 200 grains as in the scene.
+    # The rate axis (rate_factors = [30]: each point again with injection = "rate") doubles the runs; the check
+    # is made on the ramp runs.  Every run books its gas exactly (sum of cluster amounts = start + injected, with
+    # snap-offs, merges and rebuilds in between): relative balance <= 1e-12 (rounding of ~4e3 additions).
     h5 = run_scene("regime-map", tmp_path / "o", ["regime.radii_m=[1e-5, 1e-3]", "regime.stresses_pa=[1e4, 1e5]",
-                                                  "regime.grains=200", "regime.steps=4000", "regime.workers=2"],
+                                                  "regime.grains=200", "regime.steps=4000", "regime.workers=2",
+                                                  "regime.rate_factors=[30.0]"],
                    progress=False)
     with h5py.File(h5, "r") as f:
         g = f["grainscale/fracture/regime"]
-        assert g["fracturing_number"].shape == (4,)
+        assert g["fracturing_number"].shape == (8,)
         assert bool(f["checks/regime_trend_fracturing_number"].attrs["passed"])
+        rf = g["rate_factor"][()]
+        assert sorted(rf.tolist()) == [0.0] * 4 + [30.0] * 4
+        rate = rf > 0
+        # rate runs: Ca* from the imposed Darcy velocity u = Q / W > 0; ramp runs have no imposed rate
+        assert np.all(g["injection_rate_m2_s"][()][rate] > 0) and np.all(g["injection_rate_m2_s"][()][~rate] == 0)
+        assert np.all(g["modified_capillary_number"][()][rate] > 0)
+        assert np.all(g["gas_balance_rel"][()] <= 1e-12)
     assert (tmp_path / "o" / "report" / "regime_map.png").exists()
 
 
@@ -69,3 +80,6 @@ def test_hard_case_high_capillary_pressure_soft_contacts():
     assert np.all(np.isfinite(out["p_gas"]))
     assert out["p_gas"].max() > 5 * 5e3
     assert out["regime"] == "fracturing"
+    # gas booked exactly through the run (imposed pressure: the amount change of the injector's cluster is booked
+    # as injected; snap-offs and rebuilds in between): rounding, 1e-12 relative
+    assert out["gas_balance_rel"] <= 1e-12

@@ -18,9 +18,15 @@ water-saturated packing -- capillary invasion versus fracturing.
   invaded extent), with the fracturing number and the modified capillary number.  Caveat: in a dense 2D
   packing the open throats do not percolate; contacts keep the residual aperture w0, which sets the water
   permeability and the contacts' entry pressure (benchmarks/results/fracture.md).
+  With ``injection = "rate"`` the gas is injected at a constant volume rate instead (ideal gas, with an upstream
+  gas volume; ``rate_factor`` in units of the rate that matches the ramp); ``snap_off_fraction`` switches the
+  snap-off of gas throats (gas clusters split; ``grainscale.two_phase``).
 * ``regime-map``: a sweep of grain size and confining stress (``workflows.ensemble.run_ensemble``) of small
-  gas-invasion runs (kn scaled with the stress, so the relative overlap is the same); regime against the
-  fracturing number; check: every run with N_f >= 1 fractures and none with N_f <= 0.02.
+  gas-invasion runs (kn scaled with the stress, so the relative overlap is the same), with an optional
+  injection-rate axis (``rate_factors``: each point also run with ``injection = "rate"`` at each factor); regime
+  against the fracturing number N_f and in the (N_f, Ca*) plane (``grainscale.fracture.modified_capillary_number``
+  at the injection Darcy velocity: imposed Q / W for rate runs, the mean gas-volume growth for the ramp);
+  check, on the pressure-ramp runs: every run with N_f >= 1 fractures and none with N_f <= 0.02.
 
 results.h5: ``/grainscale/fracture/tension/<material>/...`` (material ``tension`` / ``no_tension``),
 ``/grainscale/fracture/gas/...``, ``/grainscale/fracture/regime/...`` and ``/checks/...``.
@@ -285,6 +291,20 @@ GAS = Section("gas", [
         "the invaded extent", lo=0.0, hi=1.0),
     Key("min_opened", "float", 0.3, "... and at least this fraction of the invaded throats is opened", lo=0.0,
         hi=1.0),
+    Key("injection", "str", "pressure", "pressure: gas pressure ramped linearly to ramp_to_entry x the median "
+        "entry pressure; rate: gas amount injected at a constant volume rate (ideal gas, at p_ref), the rate "
+        "set by rate_factor", choices=("pressure", "rate")),
+    Key("rate_factor", "float", 1.0, "injection = rate: volume rate in units of Q_ref = (V_inj + V_up) p_end / "
+        "(p_ref T), the rate that would bring the injector pores and the upstream volume (no invasion) to the "
+        "ramp's final pressure p_end over the steps", lo=0.0, lo_open=True),
+    Key("upstream_volume_ratio", "float", 10.0, "injection = rate: gas volume of the injection line upstream of "
+        "the injector pores (a syringe and its tubing), in units of their initial volume", lo=0.0),
+    Key("reference_pressure_pa", "float", 1.0e5, "absolute reference pressure p_ref of the ideal-gas law "
+        "(gauge pressures elsewhere)", unit="Pa", lo=0.0, lo_open=True),
+    Key("snap_off_fraction", "float", 0.5, "snap-off of a gas throat when p_g - p_w < f_s x its entry pressure "
+        "(splits gas clusters; 0: off)", lo=0.0, hi=1.0, hi_open=True),
+    Key("imbibition_fraction", "float", 0.0, "a gas pore refills with water when p_g - p_w < f_i gamma cos(theta) "
+        "/ r_pore (r_pore = sqrt(area / pi); 0: off, gas pores never revert)", lo=0.0, hi=1.0),
 ], doc="gas injected at the base of a water-saturated packing under confining stress")
 
 
@@ -313,6 +333,7 @@ def run_gas_invasion(packing, gas, seed=0, snapshots=True):
     wl = sim.boundary
     rmean = float(sim.grains.radius.mean())
     # injector mask: pores near the middle of the base, from a first network of the same packing
+    gas = dict(GAS.defaults(), **gas)
     w0 = gas.get("residual_aperture_m", 0.0) or None
     probe = TwoPhaseEffect(surface_tension=gas["surface_tension_n_per_m"], water="passive", residual_aperture=w0)
     probe.setup(sim)
@@ -331,20 +352,31 @@ def run_gas_invasion(packing, gas, seed=0, snapshots=True):
     n = int(gas["steps"])
     tstart = sim.time
     T = n * sim.dt
+    p_ref = gas["reference_pressure_pa"]
+    rate_mode = gas["injection"] == "rate"
     tp = TwoPhaseEffect(surface_tension=gas["surface_tension_n_per_m"], contact_angle_deg=gas["contact_angle_deg"],
-                        injector=mask, outlet="y_max", injection="pressure",
+                        injector=mask, outlet="y_max", injection=gas["injection"],
                         pressure=lambda t: p_end * min(max((t - tstart) / T, 0.0), 1.0), water=gas["water"],
-                        residual_aperture=w0)
+                        residual_aperture=w0, reference_pressure=p_ref, initial_gas_pressure=0.0,
+                        snap_off_fraction=gas["snap_off_fraction"], imbibition_fraction=gas["imbibition_fraction"],
+                        upstream_volume=(gas["upstream_volume_ratio"] * float(probe.geo.area[mask].sum())
+                                         if rate_mode else 0.0))
     sim.effects.append(tp)
     tp.setup(sim)
     k_vert = network_permeability(tp, axis=1)[0]      # water permeability of the initial network (y)
     if gas["water"] == "flow":
         sim.dt = min(sim.dt, tp.stable_dt(sim))
         T = n * sim.dt
+    # injection="rate": Q = rate_factor * Q_ref, Q_ref = (V_inj + V_up) p_end / (p_ref T) (m^2/s per m at p_ref):
+    # without invasion the injector pores and the upstream volume would reach the ramp's final pressure p_end
+    # after the same T (ideal gas)
+    q_inj = gas["rate_factor"] * tp.cluster_volumes()[0] * p_end / (p_ref * T) if rate_mode else 0.0
+    tp.rate = q_inj
     nsnap = int(gas["snapshots"])
     every = max(1, n // 200)
     snap_at = set(np.linspace(0, n, 8 * nsnap + 1).astype(int)[1:].tolist())   # thinned to nsnap at the end
-    rec = {"t": [], "p_gas": [], "saturation": [], "n_invaded": [], "opened": [], "wall_stress": []}
+    rec = {"t": [], "p_gas": [], "saturation": [], "n_invaded": [], "opened": [], "wall_stress": [],
+           "n_clusters": [], "gas_balance": [], "water_balance": []}
     snaps = []
     s_last = 0
     for s in range(1, n + 1):
@@ -360,9 +392,13 @@ def run_gas_invasion(packing, gas, seed=0, snapshots=True):
             rec["n_invaded"].append(len(tp.invaded_order))
             rec["opened"].append(int((inv & (tp.geo.aperture > (1 + gas["open_fraction"]) * tp.aperture0)).sum()))
             rec["wall_stress"].append(wl.stress().copy())
+            rec["n_clusters"].append(tp.n_clusters)
+            rec["gas_balance"].append(tp.gas_balance())
+            rec["water_balance"].append(tp.water_balance() if gas["water"] == "flow" else 0.0)
         if snapshots and (s in snap_at or tp.breakthrough):
             snaps.append({"phase": tp.phase.astype(np.int8), "vpos": tp.geo.vpos.copy(), "tris": tp.net.tris.copy(),
-                          "p_gas": float(tp.p_gas), "t": sim.time - tstart})
+                          "p_gas": float(tp.p_gas), "t": sim.time - tstart,
+                          "cluster": tp.clusters.label.astype(np.int32)})
         if tp.breakthrough:
             break
     cls = classify_invasion(tp.net.th_tri, tp.phase == 1, tp.injector, tp.aperture0, tp.geo.aperture,
@@ -375,12 +411,19 @@ def run_gas_invasion(packing, gas, seed=0, snapshots=True):
     # grainscale.fracture); the quasi-static sweep itself neglects the viscous pressure (Ca* -> 0)
     from grainscale.fracture import modified_capillary_number
     t_run = max(sim.time - tstart, sim.dt)
-    u = (tp.gas_volume() - probe.geo.area[mask].sum()) / (t_run * wl.width)
+    # (injection="rate": the imposed u = Q / W, at p_ref)
+    u = (q_inj / wl.width if rate_mode else
+         (tp.gas_volume() - probe.geo.area[mask].sum()) / (t_run * wl.width))
     pc_open = entry_pressure(ap[open_] if open_.any() else ap, gas["surface_tension_n_per_m"],
                              gas["contact_angle_deg"])
     ca = modified_capillary_number(tp.mu, u, d_mean, k_vert, float(np.std(pc_open)) or pc_med)
     out = {k: np.asarray(v) for k, v in rec.items()}
     out.update(modified_capillary_number=ca, permeability_y=k_vert, darcy_velocity=u)
+    out.update(injection_rate_m2_s=q_inj, rate_factor=gas["rate_factor"] if rate_mode else 0.0,
+               n_clusters_final=tp.n_clusters, n_clusters_max=tp.n_clusters_max, n_snapoffs=tp.n_snapoffs,
+               n_splits=tp.n_splits, n_merges=tp.n_merges, n_imbibed=len(tp.imbibed_order),
+               gas_balance_rel=abs(tp.gas_balance()) / max(float(tp.clusters.amount.sum()), 1e-300),
+               water_balance_rel=(abs(tp.water_balance()) / tp.water0 if gas["water"] == "flow" else 0.0))
     out.update(regime=cls["regime"], fracturing=1.0 if cls["regime"] == "fracturing" else 0.0,
                opened_fraction=cls["opened_fraction"], opened_reach=cls["opened_reach"],
                invaded_reach=cls["invaded_reach"], reach_ratio=cls.get("reach_ratio", 0.0),
@@ -429,8 +472,7 @@ def report_gas(h5, rep):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.collections import PatchCollection, PolyCollection
-    from matplotlib.patches import Circle
+    from matplotlib.collections import PolyCollection
 
     g = h5.get("grainscale/fracture/gas")
     if g is None:
@@ -441,7 +483,10 @@ def report_gas(h5, rep):
                 f"connected to the injector reach {a['reach_ratio']:.2f} of the invaded extent); fracturing "
                 f"number N_f = {a['fracturing_number']:.3g}; modified capillary number Ca* = "
                 f"{a['modified_capillary_number']:.3g}; median entry pressure {a['entry_pressure_median']:.4g}"
-                f" Pa; breakthrough: {bool(a['breakthrough'])}; max aperture ratio {a['max_aperture_ratio']:.3g}")
+                f" Pa; breakthrough: {bool(a['breakthrough'])}; max aperture ratio {a['max_aperture_ratio']:.3g}"
+                + (f"; gas clusters: at most {a['n_clusters_max']:.0f}, {a['n_snapoffs']:.0f} snap-offs, "
+                   f"{a['n_merges']:.0f} merges, {a['n_imbibed']:.0f} pores imbibed; gas balance "
+                   f"{a['gas_balance_rel']:.2g} (relative)" if "n_imbibed" in a else ""))
     snaps = [g["snap"][k] for k in sorted(g["snap"].keys())]
     ns = len(snaps)
     fig, axs = plt.subplots(1, ns, figsize=(3.0 * ns, 3.4), squeeze=False)
@@ -470,6 +515,8 @@ def report_gas(h5, rep):
     ax[1].set_ylabel("gas saturation")
     ax[2].plot(t, g["n_invaded"][()], label="invaded pores")
     ax[2].plot(t, g["opened"][()], label="opened invaded throats")
+    if "n_clusters" in g:
+        ax[2].plot(t, g["n_clusters"][()], label="gas clusters")
     ax[2].set_xlabel("t (s)")
     ax[2].legend(fontsize=8)
     rep.figure(fig, "gas_invasion_curves", "Gas pressure, saturation, invaded pores and opened throats")
@@ -484,18 +531,31 @@ REGIME = Section("regime", [
     Key("stiffness_to_stress", "float", 1000.0, "kn / sigma' (m): the same relative overlap in every run",
         lo=1.0),
     Key("workers", "int", 0, "local processes (0: one per core)", lo=0),
-], doc="sweep of grain size x confining stress of small gas-invasion runs")
+    Key("rate_factors", "floats", [], "injection-rate axis: when given, every (radius, stress) point is run with "
+        "injection = rate at each of these [gas] rate_factor values (empty: the pressure ramp only)", lo=0.0,
+        lo_open=True),
+    Key("pressure_ramp", "bool", True, "with rate_factors given, also run the pressure ramp at each point"),
+], doc="sweep of grain size x confining stress (x injection rate) of small gas-invasion runs")
 
 
-def regime_task(radius_m, stress_pa, grains, steps, kn_ratio, gas, seed):
-    """One point of the regime map (top-level: picklable for ``run_ensemble``).  Returns scalars."""
+REGIME_KEYS = ("radius_m", "stress_pa", "fracturing", "fracturing_number", "modified_capillary_number",
+               "opened_fraction", "reach_ratio", "entry_pressure_median", "steps_run", "breakthrough",
+               "max_aperture_ratio", "run_time_s",
+               # injection-rate axis and gas clusters (added with the rate axis; rate_factor 0: the pressure ramp)
+               "rate_factor", "injection_rate_m2_s", "darcy_velocity", "n_clusters_max", "n_snapoffs",
+               "gas_balance_rel")
+
+
+def regime_task(radius_m, stress_pa, grains, steps, kn_ratio, gas, seed, rate_factor=None):
+    """One point of the regime map (top-level: picklable for ``run_ensemble``); ``rate_factor`` None: the
+    pressure ramp, else ``injection = "rate"`` at that factor.  Returns scalars."""
     packing = dict(PACKING.defaults(), grains=int(grains), radius_m=float(radius_m),
                    compaction_stress_pa=float(stress_pa), normal_stiffness_n_per_m=float(kn_ratio * stress_pa))
     g = dict(gas, confining_stress_pa=float(stress_pa), steps=int(steps), snapshots=1)
+    if rate_factor is not None:
+        g.update(injection="rate", rate_factor=float(rate_factor))
     out = run_gas_invasion(packing, g, seed=seed, snapshots=False)
-    keys = ("fracturing", "fracturing_number", "modified_capillary_number", "opened_fraction", "reach_ratio", "entry_pressure_median",
-            "steps_run", "breakthrough", "max_aperture_ratio", "run_time_s")
-    res = {k: float(out[k]) for k in keys}
+    res = {k: float(out[k]) for k in REGIME_KEYS[2:]}
     res.update(radius_m=float(radius_m), stress_pa=float(stress_pa), regime=out["regime"])
     return res
 
@@ -506,28 +566,38 @@ def run_regime(ctx):
     s = ctx.scene
     r = s.get("regime", REGIME.defaults())
     gas = s.get("gas", GAS.defaults())
+    gas = dict(GAS.defaults(), **gas)
+    rates = [None] if not r["rate_factors"] else ([None] if r["pressure_ramp"] else []) + list(r["rate_factors"])
     tasks = [dict(radius_m=R, stress_pa=S, grains=r["grains"], steps=r["steps"], kn_ratio=r["stiffness_to_stress"],
-                  gas=gas, seed=ctx.seed) for R in r["radii_m"] for S in r["stresses_pa"]]
+                  gas=gas, seed=ctx.seed, rate_factor=q) for q in rates for R in r["radii_m"] for S in r["stresses_pa"]]
     t0 = time.perf_counter()
     res = run_ensemble(regime_task, tasks, scheduler=ctx.scheduler, workers=r["workers"] or None,
                        progress=ctx.progress)
     wall = time.perf_counter() - t0
     store = ctx.results
-    for k in ("radius_m", "stress_pa", "fracturing", "fracturing_number", "modified_capillary_number",
-              "opened_fraction", "reach_ratio",
-              "entry_pressure_median", "steps_run", "breakthrough", "max_aperture_ratio", "run_time_s"):
+    for k in REGIME_KEYS:
         store.put(f"/grainscale/fracture/regime/{k}", np.array([x[k] for x in res]))
     store.attrs("/grainscale/fracture/regime", wall_time_s=wall, runs=len(res))
     # the published trend (Holtzman, Szulczewski & Juanes 2012): fracturing at large N_f, capillary at small.
     # Check: every run with N_f >= 1 fractures and every run with N_f <= 0.02 is capillary invasion (the
     # boundary lies in between; its place is read off the map, not asserted).
+    # The check is made on the pressure-ramp runs (the whole sweep without a rate axis; all runs when
+    # pressure_ramp = false); the rate runs are otherwise reported, against N_f and Ca*, without a pass/fail
+    # claim (benchmarks/results/fracture.md).
     nf = np.array([x["fracturing_number"] for x in res])
     fr = np.array([x["fracturing"] for x in res]) > 0.5
-    hi, lo = nf >= 1.0, nf <= 0.02
+    ramp = np.array([x["rate_factor"] for x in res]) == 0.0
+    sel = ramp if ramp.any() else np.ones_like(ramp)
+    hi, lo = (nf >= 1.0) & sel, (nf <= 0.02) & sel
     ok = bool(hi.any() and lo.any() and fr[hi].all() and not fr[lo].any())
     store.check("regime_trend_fracturing_number", float(ok), 1.0, ok,
-                f"N_f >= 1: {int(fr[hi].sum())}/{int(hi.sum())} fracture; N_f <= 0.02: {int(fr[lo].sum())}/"
-                f"{int(lo.sum())} fracture (expected all / none)")
+                f"{'pressure-ramp' if ramp.any() else 'rate'} runs: N_f >= 1: {int(fr[hi].sum())}/{int(hi.sum())} "
+                f"fracture; N_f <= 0.02: {int(fr[lo].sum())}/{int(lo.sum())} fracture (expected all / none)")
+    if (~ramp).any():
+        hr, lr = (nf >= 1.0) & ~ramp, (nf <= 0.02) & ~ramp
+        store.attrs("/grainscale/fracture/regime", rate_runs=int((~ramp).sum()),
+                    rate_runs_high_nf_fracturing=f"{int(fr[hr].sum())}/{int(hr.sum())}",
+                    rate_runs_low_nf_fracturing=f"{int(fr[lr].sum())}/{int(lr.sum())}")
     store.flush()
 
 
@@ -545,13 +615,27 @@ def report_regime(h5, rep):
     S = g["stress_pa"][()]
     fr = g["fracturing"][()] > 0.5
     nf = g["fracturing_number"][()]
-    rep.section("regime-map", f"{int(g.attrs['runs'])} runs in {g.attrs['wall_time_s']:.1f} s wall time")
-    rep.table("runs", ["radius (m)", "sigma' (Pa)", "N_f", "regime", "opened fraction", "reach ratio"],
-              [[f"{a:.3g}", f"{b:.3g}", f"{c:.3g}", "fracturing" if d else "capillary", f"{e:.2f}", f"{f_:.2f}"]
-               for a, b, c, d, e, f_ in zip(R, S, nf, fr, g["opened_fraction"][()], g["reach_ratio"][()])])
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    ax[0].scatter(2 * R[fr], S[fr], marker="^", c="tab:red", s=60, label="fracturing")
-    ax[0].scatter(2 * R[~fr], S[~fr], marker="o", c="tab:blue", s=60, label="capillary invasion")
+    ca = g["modified_capillary_number"][()]
+    n = R.size
+    rf = g["rate_factor"][()] if "rate_factor" in g else np.zeros(n)        # 0: pressure ramp
+    ncl = g["n_clusters_max"][()] if "n_clusters_max" in g else np.ones(n)
+    nsn = g["n_snapoffs"][()] if "n_snapoffs" in g else np.zeros(n)
+    ramp = rf == 0.0
+    text = f"{int(g.attrs['runs'])} runs in {g.attrs['wall_time_s']:.1f} s wall time"
+    if (~ramp).any():
+        text += (f"; injection-rate runs (rate factors {sorted(set(rf[~ramp].tolist()))}): N_f >= 1 fracturing "
+                 f"{g.attrs['rate_runs_high_nf_fracturing']}, N_f <= 0.02 fracturing "
+                 f"{g.attrs['rate_runs_low_nf_fracturing']} (reported, not checked)")
+    rep.section("regime-map", text)
+    rep.table("runs", ["radius (m)", "sigma' (Pa)", "injection", "N_f", "Ca*", "regime", "opened fraction",
+                       "reach ratio", "gas clusters (max)", "snap-offs"],
+              [[f"{a:.3g}", f"{b:.3g}", "ramp" if q == 0 else f"rate x{q:g}", f"{c:.3g}", f"{k:.3g}",
+                "fracturing" if d else "capillary", f"{e:.2f}", f"{f_:.2f}", f"{m:.0f}", f"{z:.0f}"]
+               for a, b, q, c, k, d, e, f_, m, z in zip(R, S, rf, nf, ca, fr, g["opened_fraction"][()],
+                                                         g["reach_ratio"][()], ncl, nsn)])
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4))
+    ax[0].scatter(2 * R[fr & ramp], S[fr & ramp], marker="^", c="tab:red", s=60, label="fracturing")
+    ax[0].scatter(2 * R[~fr & ramp], S[~fr & ramp], marker="o", c="tab:blue", s=60, label="capillary invasion")
     d = np.logspace(np.log10(2 * R.min()) - 0.5, np.log10(2 * R.max()) + 0.5, 50)
     for N in (0.1, 1.0, 10.0):
         ax[0].plot(d, 0.072 / (0.3 * N * d), "k:", lw=0.8)
@@ -561,11 +645,31 @@ def report_regime(h5, rep):
     ax[0].set_ylim(S.min() / 3, S.max() * 3)
     ax[0].set_xlabel("grain diameter d (m)")
     ax[0].set_ylabel("confining stress (Pa)")
+    ax[0].set_title("pressure ramp", fontsize=9)
     ax[0].legend(fontsize=8)
-    ax[1].semilogx(nf, g["reach_ratio"][()], "o")
+    ax[1].semilogx(nf[ramp], g["reach_ratio"][()][ramp], "o", label="pressure ramp")
+    if (~ramp).any():
+        ax[1].semilogx(nf[~ramp], g["reach_ratio"][()][~ramp], "s", mfc="none", label="rate")
+        ax[1].legend(fontsize=8)
     ax[1].set_xlabel("fracturing number N_f = gamma / (mu sigma' d)")
     ax[1].set_ylabel("opened-path reach / invaded extent")
-    rep.figure(fig, "regime_map", "Regime map: capillary invasion vs fracturing against N_f")
+    # the (N_f, Ca*) plane: marker shape = injection (ramp / rate factor), colour = regime
+    cap = np.maximum(ca, 1e-3)        # Ca* = 0 (nothing invaded under the ramp) drawn at the floor
+    shapes = ["o", "s", "D", "v", "P", "X"]
+    for k, q in enumerate(sorted(set(rf.tolist()))):
+        m = rf == q
+        lab = "ramp" if q == 0 else f"rate x{q:g}"
+        mk = shapes[k % len(shapes)]
+        ax[2].scatter(nf[m & fr], cap[m & fr], marker=mk, c="tab:red", s=50, label=f"{lab}: fracturing")
+        ax[2].scatter(nf[m & ~fr], cap[m & ~fr], marker=mk, facecolors="none", edgecolors="tab:blue", s=50,
+                      label=f"{lab}: capillary")
+    ax[2].set_xscale("log")
+    ax[2].set_yscale("log")
+    ax[2].set_xlabel("fracturing number N_f")
+    ax[2].set_ylabel("modified capillary number Ca* = (mu u d / k) / delta pc")
+    ax[2].legend(fontsize=6)
+    rep.figure(fig, "regime_map", "Regime map: capillary invasion vs fracturing against the grain size and "
+               "confining stress (pressure ramp), against N_f, and in the (N_f, Ca*) plane (all runs)")
     _checks(h5, rep)
 
 
