@@ -232,3 +232,20 @@ def test_spread_seeds_same_on_dask_as_local():
         remote = run_ensemble(mj._spread_sample, tasks, scheduler=client)
     assert local == remote
     assert local[0]["E_oed_pa"] != local[1]["E_oed_pa"]      # two seeds, two packings
+
+
+def test_layer_moduli_recover_a_piecewise_linear_column():
+    # Grains on a jittered grid in a 10 mm column; displacement field with strains 1e-3, 2e-3, 4e-3 in three
+    # equal layers (the top wall's settlement is the sum).  The kinked local fit is exact for a piecewise-linear
+    # field, so the moduli load / strain come back to round-off (1e-9 relative).
+    rng = np.random.default_rng(0)
+    y = np.sort(rng.uniform(0.0, 0.01, 3000))
+    edges = np.linspace(0.0, 0.01, 4)
+    strain = np.array([1e-3, 2e-3, 4e-3])
+    u_e = -np.concatenate([[0.0], np.cumsum(strain * np.diff(edges))])
+    uy = np.interp(y, edges, u_e)
+    E = mj.layer_moduli(y, uy, 0.01, -u_e[-1], 2e4, 3, 1e-4)
+    assert np.allclose(E, 2e4 / strain, rtol=1e-9)
+    # too many layers for the grains: a clear error naming the scene key
+    with pytest.raises(ValueError, match="stiffness_layers"):
+        mj.layer_moduli(y[:5], uy[:5], 0.01, -u_e[-1], 2e4, 50, 1e-6)

@@ -4,13 +4,15 @@ Darcy solve, M = Kf/phi, alpha = 1, and b, the pore area lost per unit strain in
 settlement and pore pressure.
 
 The case is the default ``multiscale`` scene (200 grains, 2 x 14 grains, load 2e4 Pa on 1e5 Pa compaction,
-preloaded to 1.5 x the load and unloaded, exact ``direct`` pressure solves).  Measured on it (2026-12-13, second
-session): settlement error 2.9 % of the final settlement (Tv >= 0.02), pressure error 4.0 % of the load.  History:
-6.3 % / 10.6 % with b = 1 in c; 3.3 % / 8.9 % with b; then the PI servo (the step load is really applied) and the
-preload (the column reloads nearly elastically instead of contracting on its virgin branch, which had pushed the
-deep pressure 9-15 % above the load).  The issue's 2 % / 2 % is NOT reached by this small column (the grain
-column's pressure decays ~7 % faster than c predicts); the test holds the bounds we can justify (below) and keeps
-the 2 % target as the scene's own /checks entries (they report FAIL today; see the issue note).
+preloaded to 1.5 x the load and unloaded, E_oed from a 10-increment dry step, 4 continuum layers with the moduli
+measured from the grain displacements, exact ``direct`` pressure solves).  Measured on it (2026-12-13, second
+session): settlement error 2.5 % of the final settlement (Tv >= 0.02), pressure error 2.5 % of the load; seeds
+1 and 2: 2.7 % / 1.9 % and 1.1 % / 3.2 %.  History: 6.3 % / 10.6 % with b = 1 in c; 3.3 % / 8.9 % with b; 2.9 % /
+4.0 % with the PI servo (the step load is really applied) and the preload (the column reloads nearly elastically
+instead of contracting on its virgin branch, which had pushed the deep pressure 9-15 % above the load); then the
+gradual dry step and the layer moduli.  The issue's 2 % / 2 % is NOT reached by this small column (the early deep
+pressure of the grain column stays ~2 % below the continuum's); the test holds the bounds we can justify (below)
+and keeps the 2 % target as the scene's own /checks entries (they report FAIL today; see the issue note).
 """
 import h5py
 import pytest
@@ -30,19 +32,17 @@ def _checks(path):
 
 
 def test_settlement_agrees_within_justified_bound(default_run):
-    # Bound 5 %: a regression bound, not theory.  The grain-scale consolidation scene holds this same column to 5 %
-    # against Terzaghi and itself measures 3.4 % there (the seed's Yade column: 10.3 %); here 2.9 % (6.3 % with
-    # b = 1 in c).  5 % = the measured value plus a margin of 2.1 %; the run-to-run knobs moved it by 3e-4
-    # (cost-accuracy: pressure_every 1..4), other packing seeds are not covered (seed 0 only; the E_oed spread
-    # over seeds 0..2 is 17 %).  A wrong E_oed hand-over (K2D = lambda + G instead of
-    # lambda + 2G: s_final 33 % larger) would put it far outside the bound.
+    # Bound 4 %: a regression bound, not theory: the measured 2.5 % (seeds 1, 2: 2.7 %, 1.1 %) plus a margin of
+    # 1.5 %.  The run-to-run knobs moved it by 3e-4 (cost-accuracy: pressure_every 1..4).  A wrong E_oed
+    # hand-over (K2D = lambda + G instead of lambda + 2G: s_final 33 % larger) or one modulus for the whole column
+    # (3.5 %, seed 0) would be caught.
     e = _checks(default_run)["crosscheck_settlement"]
-    assert e <= 0.05, f"settlement cross-check {e:.4f} > 0.05"
+    assert e <= 0.04, f"settlement cross-check {e:.4f} > 0.04"
 
 
 def test_pressure_agrees_within_justified_bound(default_run):
-    # Bound 7 % of the load: the measured 4.0 % plus the slab-averaging noise of ~30 pores per slab (a few %).
-    # (Not derived from theory: a regression bound that keeps the reported gap from growing unnoticed; it was
-    # 13 % while the measured value was 8.9 %.)
+    # Bound 4 % of the load: the measured 2.5 % (seeds 1, 2: 1.9 %, 3.2 %) plus the slab-averaging noise of ~30
+    # pores per slab (~1 %).  (Not derived from theory: a regression bound that keeps the reported gap from growing
+    # unnoticed; it was 13 % while the measured value was 8.9 %, 7 % at 4.0 %.)
     e = _checks(default_run)["crosscheck_pressure"]
-    assert e <= 0.07, f"pressure cross-check {e:.4f} > 0.07"
+    assert e <= 0.04, f"pressure cross-check {e:.4f} > 0.04"

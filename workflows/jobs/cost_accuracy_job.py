@@ -64,10 +64,11 @@ def _parameters_on(s, par_ref, grains, seeds, seed0):
     geometry (H, H_box, W, dt) so that the continuum column is the same column."""
     m = s["multiscale"]
     pk = dict(s["packing"], grains=int(grains))
-    vals = [measure_parameters(make_packing(pk, seed0 + i, _preload_pa(m)), pk, s["fluid"], m["load_pa"])
-            for i in range(int(seeds))]
+    vals = [measure_parameters(make_packing(pk, seed0 + i, _preload_pa(m)), pk, s["fluid"], m["load_pa"],
+                               m["stiffness_layers"], m["oedometric_increments"]) for i in range(int(seeds))]
     out = dict(par_ref)
-    for key in ("E_oed_pa", "permeability_m2", "porosity", "M_pa", "volume_coupling"):
+    layer_keys = [k for k in vals[0] if k.startswith("E_layer")]
+    for key in ["E_oed_pa", "permeability_m2", "porosity", "M_pa", "volume_coupling"] + layer_keys:
         out[key] = float(np.mean([v[key] for v in vals]))
     return out
 

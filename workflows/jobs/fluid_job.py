@@ -346,13 +346,18 @@ def run_uniaxial(packing: dict, fluid: dict, pressure_pa, t_end_tc, n_steps, see
     return dict(x=xb, t=times, profile=prof, analytic=ana, l2=l2, k=k, D=D, L=L, M=M, phi=phi, T=T)
 
 
-def drained_oedometric_modulus(sim, base_pa: float, load_pa: float, volume_coupling: bool = False):
+def drained_oedometric_modulus(sim, base_pa: float, load_pa: float, volume_coupling: bool = False,
+                               increments: int = 1):
     """E_oed = load / vertical strain of a dry load step ``base -> base + load`` on the top wall of ``sim``.
 
-    Loads in blocks of 1000 steps until the settlement changes by less than 0.2 % per block, at most 60 blocks
-    (with the PI servo of ``_load_top`` it settles within 3 blocks).  A single step, not a slow ramp: on the
-    default consolidation packing a 10-increment ramp gave a 2.5 % stiffer modulus, and the coupled column's
-    late-time settlement follows the single-step value.  Moves ``sim``: pass a copy or restore its state afterwards.
+    The load is raised in ``increments`` equal steps, each held in blocks of 1000 steps until the settlement
+    changes by less than 0.2 % per block (at most 60 blocks; with the PI servo of ``_load_top`` about 3).  One
+    increment is the seed's "drained load step"; in a consolidation the skeleton takes up the load gradually as
+    the fluid drains, and a gradual dry loading slides fewer contacts than a sudden one: on the default
+    consolidation packing 10 increments give a 2.5 % stiffer modulus, which matches the final settlement of the
+    coupled column to 0.2 % (the multiscale job uses 10; the ``consolidation`` scene keeps the single step, its
+    Terzaghi check being stated for "a drained load step").  Moves ``sim``: pass a copy or restore its state
+    afterwards.
 
     ``volume_coupling=True`` returns ``(E_oed, b)`` with ``b = -d(pore area) / -d(box area)`` over the same step,
     the pore area of the fluid's pore network (``FluidEffect`` geometry, the void with the overlap lenses added
@@ -368,13 +373,14 @@ def drained_oedometric_modulus(sim, base_pa: float, load_pa: float, volume_coupl
         probe = FluidEffect(residual_aperture=1e-3 * float(sim.grains.radius.mean()))
         probe.setup(sim)              # geometry only: not attached to sim.effects
         vp0, a0 = float(probe.geo.area.sum()), float(wl.area)
-    prev = None
-    for _ in range(60):
-        _load_top(sim, base_pa + load_pa, None, 1000)
-        s_now = H0 - wl.height
-        if prev is not None and abs(s_now - prev) <= 2e-3 * abs(s_now):
-            break
-        prev = s_now
+    for i in range(1, int(increments) + 1):
+        prev = None
+        for _ in range(60):
+            _load_top(sim, base_pa + load_pa * i / increments, None, 1000)
+            s_now = H0 - wl.height
+            if prev is not None and abs(s_now - prev) <= 2e-3 * abs(s_now):
+                break
+            prev = s_now
     E_oed = load_pa / ((H0 - wl.height) / H0)
     if probe is None:
         return E_oed
@@ -399,7 +405,6 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
     wl = sim.boundary
     base = packing["compaction_stress_pa"]
     overconsolidate(sim, base, base + preload_ratio * load_pa)
-    W = wl.width
     # oedometric modulus: a drained (dry) load step of the same size on a copy of the state
     state = sim.state_dict()
     E_oed, b = drained_oedometric_modulus(sim, base, load_pa, volume_coupling=True)
@@ -422,7 +427,6 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
     y_deep = wl.pos[2] + 0.15 * H
     rec = {"t": [], "settle": [], "p_deep": [], "sigma_total": [], "pore_area": [], "box_area": []}
     n = min(max_steps, int(math.ceil(t_end_tc * Tc / sim.dt)))
-    kstiff = (E_oed + M) / H * W
 
     t0 = sim.time
 

@@ -6,13 +6,17 @@ Stages (each checkpointed, so ``run --resume OUT`` continues after the last fini
 1. ``packing``: a seeded, compacted packing in a walled box (``fluid_job.dense_packing``).
 2. ``parameters``: measured on that packing the way the grain-scale consolidation scene measures them
    (``fluid_job.run_consolidation``): the oedometric (constrained) modulus ``E_oed = q / (dH/H)`` from a drained
-   (dry) load step of the same load; the permeability ``k`` from a steady Darcy solve on the pore network along y;
+   (dry) load step of the same load, applied in ``oedometric_increments`` (10: the skeleton of a consolidating
+   column takes the load gradually; this matches the coupled column's final settlement to 0.2 %), and the
+   moduli of ``stiffness_layers`` (4) equal layers from the grain displacements of that step (``layer_moduli``:
+   the grains under the loaded wall are softer than the interior); the permeability ``k`` from a steady Darcy solve on the pore network along y;
    porosity ``phi`` and ``M = Kf / phi`` (rigid grains: ``alpha = 1``).  In plane strain ``E_oed = lambda + 2G``;
    the column is laterally confined, so only ``E_oed`` enters: we take ``G = E_oed / 4``, ``K2D = lambda + G =
    3 E_oed / 4``.  Optional extra seeds (``[multiscale] spread_seeds``) give the parameters' spread (sample std)
    through ``workflows.ensemble.run_ensemble`` (local pool, or Dask with ``--scheduler``); the continuum runs on
    the packing's own values (the same packing as the grain-scale column).
-3. ``continuum``: a P2-P1 column of the box height ``H_box`` (laterally confined, load ``q`` on a drained top).
+3. ``continuum``: a P2-P1 column of the box height ``H_box`` (laterally confined, load ``q`` on a drained top),
+   its layers carrying the measured layer moduli.
    The grain column's drained boundary is the centroid layer of the top pores, at height ``H`` (< ``H_box``), so
    the continuum column has two layers: the bulk ``[0, H]`` and a drained cap ``[H, H_box]`` (same stiffness,
    ``cap_permeability_factor`` times more permeable).  c = (k/mu) / (b/E_oed + 1/M), Tv = c t / H^2, with b the
@@ -61,6 +65,10 @@ MULTI = Section("multiscale", [
     Key("spread_seeds", "ints", [], "extra packing seeds for the parameters' spread (std); [] = none", lo=0),
     Key("tolerance", "float", 0.02, "cross-check tolerance (fraction of s_final, of the load)", lo=0.0,
         lo_open=True),
+    Key("stiffness_layers", "int", 4, "layers of the continuum column, each with the oedometric modulus measured "
+        "from the grain displacements of the dry load step (1 = one modulus for the whole column)", lo=1, hi=64),
+    Key("oedometric_increments", "int", 10, "increments of the dry load step that measures E_oed (the skeleton "
+        "takes the load gradually in a consolidation)", lo=1, hi=1000),
     Key("preload_ratio", "float", 1.5, "preload of the packing above its compaction stress before the tests, in "
         "units of load_pa (0 = none; fluid_job.overconsolidate: the tests then run on the reloading branch)",
         lo=0.0, hi=100.0),
@@ -138,14 +146,25 @@ def preload(pstate: dict, packing: dict, preload_pa: float) -> dict:
     return sim.state_dict()
 
 
-def measure_parameters(pstate: dict, packing: dict, fluid: dict, load_pa: float) -> dict:
-    """E_oed (dry load step), k (Darcy along y), phi, M = Kf/phi, H (base to the drained top-pore centroid layer),
-    H_box and the fluid-coupled DEM step, on the packing ``pstate`` (as ``fluid_job.run_consolidation``)."""
+def measure_parameters(pstate: dict, packing: dict, fluid: dict, load_pa: float, layers: int = 1,
+                       increments: int = 1) -> dict:
+    """E_oed (dry load step in ``increments``), k (Darcy along y), phi, M = Kf/phi, H (base to the drained top-pore
+    centroid layer), H_box and the fluid-coupled DEM step, on the packing ``pstate`` (as
+    ``fluid_job.run_consolidation``); with ``layers > 1`` also the moduli ``E_layer{i}_pa`` of that many equal
+    layers of the box (``layer_moduli``)."""
     from workflows.jobs.fluid_job import add_fluid, drained_oedometric_modulus, network_permeability
 
     sim = restore_packing(pstate, packing)
     base = packing["compaction_stress_pa"]
-    E_oed, b = drained_oedometric_modulus(sim, base, load_pa, volume_coupling=True)
+    wl = sim.boundary
+    y0, yb, h0 = sim.grains.pos[:, 1].copy(), float(wl.pos[2]), float(wl.height)
+    E_oed, b = drained_oedometric_modulus(sim, base, load_pa, volume_coupling=True, increments=increments)
+    extra = {}
+    if layers > 1:
+        E_l = layer_moduli(y0 - yb, sim.grains.pos[:, 1] - y0, h0, h0 - float(wl.height), load_pa, layers,
+                           float(np.median(sim.grains.radius)))
+        extra = {f"E_layer{i}_pa": float(e) for i, e in enumerate(E_l)}
+        extra["stiffness_layers"] = float(layers)
     sim = restore_packing(pstate, packing)
     wl = sim.boundary
     fl = add_fluid(sim, fluid, boundary={"y_max": "drained"}, drained_pressure={"y_max": 0.0})
@@ -155,12 +174,44 @@ def measure_parameters(pstate: dict, packing: dict, fluid: dict, load_pa: float)
     H = float(np.average(fl.geo.centroids()[top, 1], weights=fl.geo.area[top]) - wl.pos[2])
     return dict(E_oed_pa=float(E_oed), permeability_m2=float(k), porosity=phi, M_pa=float(fl.kf / phi),
                 alpha=1.0, volume_coupling=float(b), H_m=H, H_box_m=float(wl.pos[3] - wl.pos[2]),
-                W_m=float(wl.width), dt_s=float(sim.dt), viscosity_pa_s=float(fl.mu))
+                W_m=float(wl.width), dt_s=float(sim.dt), viscosity_pa_s=float(fl.mu), **extra)
 
 
-def _spread_sample(packing, fluid, load_pa, seed, preload_pa=0.0):
+def layer_moduli(y, uy, height, settlement, load_pa, layers, radius):
+    """Oedometric moduli of ``layers`` equal horizontal layers of a column of ``height`` from a drained load step.
+
+    ``y``: grain heights above the base before the step, ``uy`` their vertical displacements; the base wall is
+    fixed and the top wall moved down by ``settlement``.  The displacements at the inner layer boundaries are
+    the nodal values of the piecewise-linear field (hat functions on the boundaries, the walls' values fixed)
+    fitted by least squares to all grains' displacements at once (exact for a piecewise-linear field, robust to
+    single rattling grains); the strain of layer i is ``-(u_{i+1} - u_i) / t_i`` and its modulus
+    ``load / strain``.  Their series sum reproduces the measured settlement exactly (the top and bottom values
+    are the walls').  Why layers: the grains next to the loaded wall are less well packed than the interior (a
+    wall layer takes 4-9 % of the settlement of a 200-grain column whose interior is 6-11 % stiffer than the
+    column's mean modulus) and in a consolidation the soft drained top layer and the stiff interior act in
+    different places of the pressure profile."""
+    edges = np.linspace(0.0, height, layers + 1)
+    u = np.zeros(layers + 1)
+    u[-1] = -settlement
+    if layers > 1:
+        # hat functions on the edges; the wall values are known, the inner ones fitted to all grains at once
+        N = np.clip(1.0 - np.abs(y[:, None] - edges[None, :]) / (height / layers), 0.0, None)
+        counts = (N[:, 1:-1] > 0.25).sum(axis=0)
+        if np.any(counts < 3):
+            raise ValueError(f"[multiscale] stiffness_layers = {layers}: fewer than 3 grains near a layer "
+                             f"boundary; expected fewer layers (each a few grains thick)")
+        rhs = uy - N[:, -1] * u[-1]
+        u[1:-1] = np.linalg.lstsq(N[:, 1:-1], rhs, rcond=None)[0]
+    strain = -np.diff(u) / np.diff(edges)
+    if np.any(strain <= 0):
+        raise ValueError(f"[multiscale] stiffness_layers = {layers}: a layer did not compress in the dry load step "
+                         f"(strains {np.array2string(strain, precision=3)}); expected fewer, thicker layers")
+    return load_pa / strain
+
+
+def _spread_sample(packing, fluid, load_pa, seed, preload_pa=0.0, layers=1, increments=1):
     """One extra seed's parameters (a top-level function: picklable for the process pool and Dask)."""
-    return measure_parameters(make_packing(packing, seed, preload_pa), packing, fluid, load_pa)
+    return measure_parameters(make_packing(packing, seed, preload_pa), packing, fluid, load_pa, layers, increments)
 
 
 def derived(par: dict) -> dict:
@@ -184,30 +235,43 @@ def schedule(par: dict, cfg: dict) -> dict:
 
 
 def continuum_column(par: dict, load_pa: float, cfg: dict, ny=None, growth=None, times=None):
-    """Solve the two-layer continuum column (bulk + drained cap) on the measured parameters."""
+    """Solve the layered continuum column on the measured parameters: the bulk ``[0, H]`` and the drained cap
+    ``[H, H_box]``, with the layer moduli ``E_layer{i}_pa`` where measured (else ``E_oed_pa`` throughout)."""
     from continuum import BiotMaterial, BiotProblem, Displacement, Drained, Traction, meshes
     from continuum.timestepping import solve
 
-    E = par["E_oed_pa"]
-    G = E / 4.0
+    H, Hb = par["H_m"], par["H_box_m"]
+    n_l = int(par.get("stiffness_layers", 1))
+    E_l = [par[f"E_layer{i}_pa"] for i in range(n_l)] if n_l > 1 else [par["E_oed_pa"]]
+    edges = np.linspace(0.0, Hb, len(E_l) + 1)
+    # pieces between the layer boundaries and the cap boundary H; each takes its layer's modulus
+    cuts = np.unique(np.concatenate([edges, [H]]))
+    cuts = cuts[np.concatenate([[True], np.diff(cuts) > 1e-9 * Hb])]
     # the grain model expels b (volume_coupling) of fluid per unit strain while its stress side keeps alpha = 1;
     # a symmetric Biot material with the same consolidation (c = (k/mu)/(b/E + 1/M), B = b M/(b M + E), same
     # s_final) is alpha = 1 with k/b and b M
     b = par.get("volume_coupling", 1.0)
-    mk = dict(K=E - G, G=G, alpha=par["alpha"], M=par["M_pa"] * b, viscosity=par["viscosity_pa_s"], dim=2)
-    bulk = BiotMaterial.from_moduli(permeability=par["permeability_m2"] / b, **mk)
-    cap = BiotMaterial.from_moduli(permeability=par["permeability_m2"] / b * cfg["cap_permeability_factor"], **mk)
-    H, Hb = par["H_m"], par["H_box_m"]
-    mesh = meshes.layered_bed(par["W_m"], [H, Hb - H], nx=cfg["nx"], ny_per_layer=[ny or cfg["ny"],
-                                                                                       cfg["cap_cells"]])
+    n_bulk = ny or cfg["ny"]
+    mats, th, nys = {}, [], []
+    for j in range(len(cuts) - 1):
+        lo, hi = cuts[j], cuts[j + 1]
+        E = E_l[min(len(E_l) - 1, int(np.searchsorted(edges, 0.5 * (lo + hi)) - 1))]
+        G = E / 4.0
+        in_cap = lo >= H - 1e-9 * Hb
+        kk = par["permeability_m2"] / b * (cfg["cap_permeability_factor"] if in_cap else 1.0)
+        mats[f"layer{j}"] = BiotMaterial.from_moduli(K=E - G, G=G, alpha=par["alpha"], M=par["M_pa"] * b,
+                                                     viscosity=par["viscosity_pa_s"], dim=2, permeability=kk)
+        th.append(hi - lo)
+        nys.append(cfg["cap_cells"] if in_cap else max(2, int(round(n_bulk * (hi - lo) / H))))
+    mesh = meshes.layered_bed(par["W_m"], th, nx=cfg["nx"], ny_per_layer=nys)
     bcs = [Displacement("bottom", 1, 0.0), Displacement("left", 0, 0.0), Displacement("right", 0, 0.0),
            Traction("top", normal=-load_pa), Drained("top", 0.0)]
-    problem = BiotProblem(mesh, materials={"layer0": bulk, "layer1": cap}, bcs=bcs)
+    problem = BiotProblem(mesh, materials=mats, bcs=bcs)
     d = derived(par)
     sol = solve(problem, times, scheme=cfg["scheme"], growth=growth or cfg["growth"], dt_max=0.02 * d["Tc_s"])
     top = np.isclose(sol.points[:, 1], Hb)
     settle = -np.asarray(sol.displacement)[:, top, 1].mean(axis=1)
-    s_final = load_pa * (H + (Hb - H)) / (bulk.lam + 2 * bulk.G)
+    s_final = float(sum(load_pa * t / (m.lam + 2 * m.G) for t, m in zip(th, mats.values())))
     return problem, sol, settle, s_final
 
 
@@ -356,13 +420,15 @@ def packing_from_file(path, packing: dict) -> dict:
 def stage_parameters(ctx, pstate):
     s = ctx.scene
     m = s["multiscale"]
-    par = measure_parameters(pstate, s["packing"], s["fluid"], m["load_pa"])
+    par = measure_parameters(pstate, s["packing"], s["fluid"], m["load_pa"], m["stiffness_layers"],
+                             m["oedometric_increments"])
     seeds = [ctx.seed + 1 + int(x) for x in m["spread_seeds"]]
     if seeds:
         from workflows.ensemble import run_ensemble
 
         tasks = [dict(packing=s["packing"], fluid=s["fluid"], load_pa=m["load_pa"], seed=sd,
-                      preload_pa=_preload_pa(m)) for sd in seeds]
+                      preload_pa=_preload_pa(m), layers=m["stiffness_layers"],
+                      increments=m["oedometric_increments"]) for sd in seeds]
         extra = run_ensemble(_spread_sample, tasks, scheduler=ctx.scheduler, progress=ctx.progress)
         for key in ("E_oed_pa", "permeability_m2", "porosity", "M_pa"):
             vals = np.array([par[key]] + [e[key] for e in extra])
@@ -573,7 +639,11 @@ def report(h5, rep) -> None:
             ["b (pore area lost per unit strain)", a.get("volume_coupling", 1.0), "n/a", "-"],
             ["c = (k/mu)/(b/E_oed + 1/M)", a["c_m2_s"], "n/a", "m^2/s"],
             ["H (drainage length)", a["H_m"], "n/a", "m"], ["H_box", a["H_box_m"], "n/a", "m"],
-            ["s_final = q H_box / E_oed", a["s_final_m"], "n/a", "m"], ["load q", a["load_pa"], "n/a", "Pa"]]
+            ["s_final (sum over layers of q t_i / E_i)", a["s_final_m"], "n/a", "m"],
+            ["load q", a["load_pa"], "n/a", "Pa"]]
+    n_l = int(a.get("stiffness_layers", 1))
+    rows[1:1] = [[f"E_oed of layer {i} (of {n_l}, from the base; grain displacements of the dry step)",
+                  a[f"E_layer{i}_pa"], "n/a", "Pa"] for i in range(n_l) if f"E_layer{i}_pa" in a]
     rep.table(f"Parameters measured on the column's packing (std over {int(a['n_seeds'])} packing seeds; "
               "-1: not measured)", ["parameter", "value", "std", "unit"], rows)
     if "multiscale/rve" in h5:

@@ -86,8 +86,9 @@ def run_seafloor(ctx) -> None:
         pk = dict(s["packing"], grains=sf["grains"], radius_m=sf[f"{kind}_radius_m"])
         fluid = dict(s["fluid"], residual_aperture_m=1e-3 * sf[f"{kind}_radius_m"])
         def fn(pk=pk, fluid=fluid, i=i):
-            return measure_parameters(make_packing(pk, ctx.seed + i, _preload_pa(s["multiscale"])), pk, fluid,
-                                      s["multiscale"]["load_pa"])
+            m = s["multiscale"]
+            return measure_parameters(make_packing(pk, ctx.seed + i, _preload_pa(m)), pk, fluid, m["load_pa"],
+                                      increments=m["oedometric_increments"])
         par[kind] = {k: float(v) for k, v in _stage(ctx, state, f"par_{kind}", fn).items()}
     mesh = meshes.from_meshio(_scene_file_path(ctx, sf["mesh"]))
     mats = {}
