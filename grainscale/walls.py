@@ -18,8 +18,6 @@ import math
 import numpy as np
 from numba import njit
 
-from .state import WALL_NORMALS
-
 
 @njit(cache=True, error_model="numpy")
 def wall_forces(pos, vel, radius, mass, cand, wpos, wvel, kw, beta, force, wforce, wcount, out):
@@ -92,17 +90,13 @@ def servo_wall_velocities(wpos, wvel, wmode, wtarget, walpha, wmaxspeed, kw, wfo
 
 
 def servo(walls, kw, dt) -> None:
-    """Set the velocity of the stress-controlled walls from their stress error (PFC servo)."""
-    sig = walls.stress()
-    lengths = np.array([walls.height, walls.height, walls.width, walls.width])
-    for w in range(4):
-        if walls.mode[w] != "stress":
-            continue
-        nc = max(int(walls.n_contacts[w]), 1)
-        G = walls.servo_alpha * lengths[w] / (kw * nc * dt)
-        v_out = G * (sig[w] - walls.target_stress[w])
-        v_out = max(-walls.max_speed, min(walls.max_speed, v_out))
-        walls.vel[w] = v_out * WALL_NORMALS[w, 0 if w < 2 else 1]
+    """Set the velocity of the stress-controlled walls from their stress error (PFC servo): the compiled rule
+    ``servo_wall_velocities`` on a ``Walls`` object (its ``force`` is the (4, 2) wall force the stress is read
+    from, as ``Walls.stress``)."""
+    mode = np.array([1 if m == "stress" else 0 for m in walls.mode], np.int64)
+    servo_wall_velocities(walls.pos, walls.vel, mode, np.asarray(walls.target_stress, float),
+                          float(walls.servo_alpha), float(walls.max_speed), float(kw), walls.force,
+                          np.asarray(walls.n_contacts, np.int64), float(dt), np.zeros(4))
 
 
 def outside(pos, radius, wpos, tol=0.0) -> np.ndarray:
