@@ -7,7 +7,11 @@ small random velocity each step (quasi-static DEM-like motion, 1e-5 radius per s
 
     python benchmarks/bench_flow.py --sizes 1000 10000 100000 --steps 200
 
-Prints a table and, as the last line, one JSON object with the figures.
+Times are CPU (process_time: the machine is shared) and wall, per pore-step: means over the timed steps (any
+refactorisation inside them included) and medians.  The "baseline" rows run the same (current) solver code on the network in
+Qhull's numbering with SuperLU's MMD ordering, in the same process: they isolate what the spatial numbering and the
+nested-dissection ordering bring (the other solver changes are in both; benchmarks/results/flow.md also compares
+with the previous solver code).  Prints a table, the bars of issue 4 and, as the last line, one JSON object with the figures.
 """
 from __future__ import annotations
 
@@ -39,16 +43,19 @@ def packing(n, seed=0, phi=0.5):
     return box, pos, rad
 
 
-def run(box, pos, rad, steps, refresh, solver, dt=1e-7, drained=True, seed=1, warm=5):
+def run(box, pos, rad, steps, refresh, solver, dt=1e-7, drained=True, seed=1, warm=5, spatial_sort=True,
+        ordering="auto"):
+    """One timed run: ``steps`` pore-steps after ``warm`` untimed ones.  Per step, wall (perf_counter) and CPU
+    (process_time) time of each stage; returns means (refactorisations included, amortised) and medians."""
     t0 = time.perf_counter()
-    net = build_network(pos, rad, walls=box)
+    net = build_network(pos, rad, walls=box, spatial_sort=spatial_sort)
     t_net = time.perf_counter() - t0
     geo = PoreGeometry(net, rad, w0=1e-3 * R, v_floor=1e-4 * R * R)
     geo.update_positions(pos, wallpos=box)
     geo.update_areas()
     geo.update_conductances(MU)
     n = net.n_pores
-    fs = FlowSolver(n, net.th_tri, KF, MU, solver=solver)
+    fs = FlowSolver(n, net.th_tri, KF, MU, solver=solver, xy=geo.centroids(), ordering=ordering)
     fixed = np.zeros(n, dtype=np.bool_)
     if drained:
         fixed[net.wall_pores(3)] = True
@@ -62,37 +69,50 @@ def run(box, pos, rad, steps, refresh, solver, dt=1e-7, drained=True, seed=1, wa
     rng = np.random.default_rng(seed)
     vel = rng.normal(size=pos.shape) * 1e-5 * R / dt
     x = pos.copy()
-    tim = {"geometry": 0.0, "conductance": 0.0, "solve": 0.0, "forces": 0.0}
+    stages = ("geometry", "conductance", "solve", "forces")
+    wall = np.zeros((steps, 4))
+    cpu = np.zeros((steps, 4))
     iters = []
+    t_first_factor = 0.0
     for k in range(steps + warm):
         x += vel * dt
         if k == warm:
-            tim = {kk: 0.0 for kk in tim}
-            iters = []
             fs.n_factor = 0
-        a = time.perf_counter()
+        tw = [time.perf_counter()]
+        tc = [time.process_time()]
         geo.update_positions(x, wallpos=box)
         geo.update_areas()
-        b = time.perf_counter()
+        tw.append(time.perf_counter())
+        tc.append(time.process_time())
         if k % refresh == 0:
             geo.update_conductances(MU)
-        c = time.perf_counter()
+        tw.append(time.perf_counter())
+        tc.append(time.process_time())
         fs.step(dt, p, m, V_old, geo.area, geo.cond, fixed, pf, src)
         V_old[:] = geo.area
-        d = time.perf_counter()
+        tw.append(time.perf_counter())
+        tc.append(time.process_time())
         F[:] = 0.0
         pressure_forces(net.tris, net.tshift, geo.vpos, geo.vrad, net.vgrain, geo.h, net.edge_wall, p, F, WF)
-        e = time.perf_counter()
-        tim["geometry"] += b - a
-        tim["conductance"] += c - b
-        tim["solve"] += d - c
-        tim["forces"] += e - d
-        iters.append(fs.last_iters)
-    tot = sum(tim.values())
-    per = {kk: v / steps / n * 1e6 for kk, v in tim.items()}
-    return dict(grains=len(rad), pores=n, us_per_pore_step=tot / steps / n * 1e6, parts=per,
-                iters=float(np.mean(iters)), factorisations=fs.n_factor, build_s=t_net,
-                ms_per_step=tot / steps * 1e3)
+        tw.append(time.perf_counter())
+        tc.append(time.process_time())
+        if k == 0:
+            t_first_factor = fs._t_factor
+        if k >= warm:
+            wall[k - warm] = np.diff(tw)
+            cpu[k - warm] = np.diff(tc)
+            iters.append(fs.last_iters)
+    us = 1e6 / n
+    out = dict(grains=len(rad), pores=n, solver=solver, refresh=refresh, steps=steps,
+               spatial_sort=bool(spatial_sort), ordering=fs.ordering if solver != "direct" else "mmd",
+               wall_mean=float(wall.sum(1).mean() * us), wall_median=float(np.median(wall.sum(1)) * us),
+               cpu_mean=float(cpu.sum(1).mean() * us), cpu_median=float(np.median(cpu.sum(1)) * us),
+               parts_cpu_mean={s: float(cpu[:, i].mean() * us) for i, s in enumerate(stages)},
+               iters=float(np.mean(iters)), factorisations=fs.n_factor, first_factor_s=t_first_factor,
+               order_s=fs.t_order, build_s=t_net)
+    out["us_per_pore_step"] = out["cpu_mean"]
+    out["ms_per_step"] = out["cpu_mean"] * n * 1e-3
+    return out
 
 
 def coupled(n=1000, steps=300, repeats=3, fluid_kw=None, seed=0):
@@ -156,6 +176,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
     ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--refresh", type=int, nargs="+", default=[1, 100], help="conductance refresh intervals")
+    ap.add_argument("--no-baseline", action="store_true",
+                    help="skip the baseline (Qhull numbering, MMD ordering) lu-pcg rows run in the same process")
     ap.add_argument("--solvers", nargs="+", default=["lu-pcg", "jacobi-pcg", "direct"])
     ap.add_argument("--direct-max", type=int, default=10000, help="largest size for the direct solver")
     ap.add_argument("--jacobi-max", type=int, default=10000, help="largest size for Jacobi CG")
@@ -189,26 +212,33 @@ def main(argv=None):
         return
     # JIT warm-up on a small problem
     box, pos, rad = packing(200)
-    for s in a.solvers:
-        run(box, pos, rad, 3, 1, s, warm=1)
+    for sv in a.solvers:
+        run(box, pos, rad, 3, 1, sv, warm=1)
+    run(box, pos, rad, 3, 1, "lu-pcg", warm=1, spatial_sort=False, ordering="mmd")
+    variants = [("lu-pcg", True, "auto", "new")]
+    if not a.no_baseline:
+        variants.append(("lu-pcg", False, "mmd", "baseline"))
+    variants += [(sv, True, "auto", "new") for sv in a.solvers if sv != "lu-pcg"]
     rows = []
     for n in a.sizes:
         box, pos, rad = packing(n)
-        for s in a.solvers:
-            if s == "direct" and n > a.direct_max or s == "jacobi-pcg" and n > a.jacobi_max:
+        for sv, srt, order, tag in variants:
+            if sv == "direct" and n > a.direct_max or sv == "jacobi-pcg" and n > a.jacobi_max:
                 continue
-            for refresh in (1, 100):
-                if s != "lu-pcg" and refresh == 100:
+            for refresh in a.refresh:
+                if sv != "lu-pcg" and refresh != 1:
                     continue
-                steps = a.steps if s == "lu-pcg" else max(10, a.steps // 10)
-                r = run(box, pos, rad, steps, refresh, s)
-                r.update(solver=s, refresh=refresh, steps=steps)
+                steps = a.steps if sv == "lu-pcg" else max(10, a.steps // 10)
+                la = os.getloadavg()[0]
+                r = run(box, pos, rad, steps, refresh, sv, spatial_sort=srt, ordering=order)
+                r.update(variant=tag, load=(la, os.getloadavg()[0]))
                 rows.append(r)
-                print(f"{n:>7d} {r['pores']:>7d} {s:>11s} refresh={refresh:<4d} {r['us_per_pore_step']:8.3f} us/pore-step "
-                      f"({r['ms_per_step']:8.3f} ms/step; geom {r['parts']['geometry']:.3f} cond "
-                      f"{r['parts']['conductance']:.3f} solve {r['parts']['solve']:.3f} forces "
-                      f"{r['parts']['forces']:.3f}; CG iters {r['iters']:.1f}, factorisations {r['factorisations']})",
-                      flush=True)
+                pp = r["parts_cpu_mean"]
+                print(f"{n:>7d} {r['pores']:>7d} {sv:>10s} {tag:>8s} refresh={refresh:<4d} CPU {r['cpu_mean']:7.3f} "
+                      f"(median {r['cpu_median']:.3f}) wall {r['wall_mean']:7.3f} (median {r['wall_median']:.3f}) "
+                      f"us/pore-step; geom {pp['geometry']:.3f} cond {pp['conductance']:.3f} solve {pp['solve']:.3f} "
+                      f"forces {pp['forces']:.3f}; CG iters {r['iters']:.2f}, factorisations {r['factorisations']}, "
+                      f"first factor {r['first_factor_s']:.2f} s; load {la:.2f}-{r['load'][1]:.2f}", flush=True)
     cpl = []
     if a.coupled:
         for ce in (1, 100):
@@ -220,13 +250,35 @@ def main(argv=None):
                   f"{c['fluid_ms']:.3f} ms = {c['fluid_us_per_pore_step']:.3f} us/pore-step); Yade 2.3-3.1 ms",
                   flush=True)
     print()
-    print("| grains | pores | solver | conductances every | us/pore-step | ms/step | geometry | conductance | solve | forces | CG iters | factorisations |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| grains | pores | solver | variant | conductances every | CPU us/pore-step (mean) | CPU median | "
+          "wall mean | wall median | geometry | conductance | solve | forces | CG iters | factorisations | "
+          "first factor s | load |")
+    print("|" + "---|" * 17)
     for r in rows:
-        pp = r["parts"]
-        print(f"| {r['grains']} | {r['pores']} | {r['solver']} | {r['refresh']} | {r['us_per_pore_step']:.3f} | "
-              f"{r['ms_per_step']:.3f} | {pp['geometry']:.3f} | {pp['conductance']:.3f} | {pp['solve']:.3f} | "
-              f"{pp['forces']:.3f} | {r['iters']:.1f} | {r['factorisations']} |")
+        pp = r["parts_cpu_mean"]
+        print(f"| {r['grains']} | {r['pores']} | {r['solver']} | {r['variant']} | {r['refresh']} | "
+              f"{r['cpu_mean']:.3f} | {r['cpu_median']:.3f} | {r['wall_mean']:.3f} | {r['wall_median']:.3f} | "
+              f"{pp['geometry']:.3f} | {pp['conductance']:.3f} | {pp['solve']:.3f} | {pp['forces']:.3f} | "
+              f"{r['iters']:.2f} | {r['factorisations']} | {r['first_factor_s']:.2f} | "
+              f"{r['load'][0]:.1f}-{r['load'][1]:.1f} |")
+    bars = {}
+    new_rows = [r for r in rows if r["solver"] == "lu-pcg" and r["variant"] == "new"]
+    for refresh, bar in ((100, 0.3), (1, 0.8)):
+        rr = sorted((r for r in new_rows if r["refresh"] == refresh), key=lambda r: r["grains"])
+        if not rr:
+            continue
+        big = rr[-1]
+        vals = [r["cpu_mean"] for r in rr]
+        bars[f"refresh_{refresh}"] = dict(largest_grains=big["grains"], cpu_us=big["cpu_mean"], bar_us=bar,
+                                          met=big["cpu_mean"] <= bar, linear_ratio_max_over_min=max(vals) / min(vals),
+                                          linear_met=max(vals) / min(vals) <= 1.2)
+        base = [b for b in rows if b["variant"] == "baseline" and b["refresh"] == refresh]
+        for b in base:
+            nr = next(r for r in rr if r["grains"] == b["grains"])
+            bars[f"refresh_{refresh}"][f"speedup_vs_baseline_{b['grains']}"] = b["cpu_mean"] / nr["cpu_mean"]
+    print()
+    for k, v in bars.items():
+        print(f"bar {k}: {v}")
     if cpl:
         print()
         print("| coupled step | grains | pores | conductances every | coupled ms | dry DEM ms | fluid ms | Yade ms |")
@@ -234,7 +286,7 @@ def main(argv=None):
         for c in cpl:
             print(f"| | {c['grains']} | {c['pores']} | {c['conductance_every']} | {c['coupled_ms']:.3f} | "
                   f"{c['dry_ms']:.3f} | {c['fluid_ms']:.3f} | 2.3-3.1 |")
-    print(json.dumps({"bench": "flow", "rows": rows, "coupled": cpl}))
+    print(json.dumps({"bench": "flow", "rows": rows, "coupled": cpl, "bars": bars}))
 
 
 if __name__ == "__main__":

@@ -14,6 +14,10 @@ The coupling is explicit on the grain side (forces from the last pressures), so 
 fluid's grain-scale stiffness: ``stable_dt()`` estimates the largest stable step (the jobs set
 ``sim.dt = min(sim.dt, stable_dt())``).
 
+The network is built with ``spatial_sort=True`` (pores, throats and vertices in Hilbert order: cache locality
+of every kernel on large packings) and the solver gets the pore centroids for its nested-dissection ordering
+(``fluid_flow``, used from ``ND_MIN_PORES`` pores on).
+
 Rebuild and what is conserved: the new triangulation tiles the same domain with the same grains, so the total
 pore area is unchanged.  Fluid contents ``m = V (1 + p / Kf)`` of triangles present in both triangulations (same
 vertices) are copied exactly; each new triangle gets a pressure interpolated from the old pores around its grains
@@ -125,9 +129,10 @@ class FluidEffect:
     def _net_build(self):
         g = self.sim.grains
         if self.walled:
-            return build_network(g.pos, g.radius, walls=self.sim.boundary.pos, wall_band=self.wall_band)
+            return build_network(g.pos, g.radius, walls=self.sim.boundary.pos, wall_band=self.wall_band,
+                                 spatial_sort=True)
         pos = g.pos + self.image @ self.sim.boundary.h.T
-        return build_network(pos, g.radius, cell=self.sim.boundary.h)
+        return build_network(pos, g.radius, cell=self.sim.boundary.h, spatial_sort=True)
 
     def _build(self, first=False):
         # periodic: build_network measures the image shifts from the unwrapped positions it is given
@@ -143,7 +148,8 @@ class FluidEffect:
         self._setup_boundary()
         self.V_old = geo.area.copy()
         self.solver = FlowSolver(net.n_pores, net.th_tri, self.kf, self.mu, solver=self.solver_name,
-                                 rtol=self.rtol, atol=self.atol, refactor_iters=self.refactor_iters)
+                                 rtol=self.rtol, atol=self.atol, refactor_iters=self.refactor_iters,
+                                 xy=geo.centroids())
         self._since_cond = 0
 
     def _update_geo_positions(self, geo):
@@ -356,7 +362,8 @@ class FluidEffect:
         self._drained_base = self.drained_volume = float(d["drained_base"])
         self._source_base = self.source_volume = float(d["source_base"])
         self.solver = FlowSolver(net.n_pores, net.th_tri, self.kf, self.mu, solver=self.solver_name,
-                                 rtol=self.rtol, atol=self.atol, refactor_iters=self.refactor_iters)
+                                 rtol=self.rtol, atol=self.atol, refactor_iters=self.refactor_iters,
+                                 xy=geo.centroids())
 
 
 def _tri_keys(net):

@@ -22,13 +22,27 @@ reservoir is accumulated in ``FlowSolver.drained_volume``), sealed (no flow: the
 (imposed source ``s``).
 
 Linear solvers (``solver=``): ``"lu-pcg"`` (default): conjugate gradients warm-started from the last increment,
-preconditioned by a SuperLU factorisation (symmetric ordering MMD(A^T+A), no pivoting) of an earlier matrix,
-refactored when CG needs more than ``refactor_iters`` iterations, or when the iterations beyond the first, summed
-since the last factorisation and priced at the measured time of one iteration, exceed the measured time of a
-factorisation (the ski-rental rule: within a factor 2 of the best refactoring schedule); ``"cholmod-pcg"``: the same with CHOLMOD when
+preconditioned by a SuperLU factorisation (symmetric fill-reducing ordering, below; no pivoting) of an earlier
+matrix, refactored when CG needs more than ``refactor_iters`` iterations, or when the iterations beyond the first,
+summed since the last factorisation and priced at the measured time of one iteration, exceed the measured time of
+a factorisation (the ski-rental rule: within a factor 2 of the best refactoring schedule, and the best one when the
+extra iterations grow linearly with the age of the factor).  The factors are repacked by supernodes (groups of
+consecutive columns with the same rows below them store those rows once), float32 values and int32 indices: the
+sweeps are memory-bound at 2e5 pores (the factor, ~50 MB, leaves the caches) and this is ~30 % less traffic than
+column CSC; CG corrects the single precision.  The system itself is kept in throat form (diagonal + one coupling
+per throat, ``assemble_throats``; half the bytes of CSR per matrix-vector product; CSR values are filled only to
+factorise) and the CG vector operations are fused in pairs (one pass each).  ``"cholmod-pcg"``: the same with CHOLMOD when
 scikit-sparse is importable (optional, needs libsuitesparse); ``"jacobi-pcg"``: diagonal preconditioner (about
 1000 iterations with water at the DEM step: the storage term is ~1e-4..1e-3 of the diagonal); ``"direct"``: a
 fresh SuperLU factorisation every step (reference).
+
+Fill-reducing ordering of the factor (``ordering=``; the ordering and the factor sweeps are in ``sparse_factor``):
+``"mmd"`` (SuperLU's MMD(A^T+A)), ``"nd"`` (geometric nested dissection of the pore centroids ``xy``,
+``nested_dissection``, computed once per topology; the
+pre-permuted matrix is factored with SuperLU's NATURAL order), ``"auto"`` (default: ``"nd"`` from
+``ND_MIN_PORES`` pores on when ``xy`` is given, else ``"mmd"``).  At 2e5 pores both give ~44 nonzeros of L+U per
+row, but the MMD factorisation takes 10-37 s there and the nested-dissection one ~1 s (measured,
+benchmarks/results/flow.md), which is what makes refactoring affordable when conductances change every step.
 """
 from __future__ import annotations
 
@@ -40,12 +54,14 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import InstabilityError
+from .sparse_factor import ND_LEAF, ND_MIN_PORES, LUSolve, nested_dissection
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FlowSolver", "SOLVERS", "csr_pattern"]
+__all__ = ["FlowSolver", "SOLVERS", "ORDERINGS", "csr_pattern", "nested_dissection"]
 
 SOLVERS = ("lu-pcg", "cholmod-pcg", "jacobi-pcg", "direct")
+ORDERINGS = ("auto", "mmd", "nd")
 
 
 def csr_pattern(n, conns):
@@ -126,6 +142,90 @@ def assemble(conns, pos, diag, cond, dt, V_new, V_old, p, kf, fixed, p_fixed, so
 
 
 @numba.njit(cache=True)
+def assemble_throats(conns, cond, dt, V_new, V_old, p, kf, fixed, p_fixed, source, dg, off, rhs):
+    """The system of ``assemble`` in throat form: diagonal ``dg`` (n), off-diagonal coupling ``off`` (Nth; the
+    matrix entry is ``-off[t]``, zero when a pore of the throat is drained) and ``rhs``.  Half the memory traffic of
+    the CSR form per matrix-vector product (the CSR values are filled from it only to factorise)."""
+    n = V_new.shape[0]
+    for i in range(n):
+        if fixed[i]:
+            dg[i] = 1.0
+            rhs[i] = p_fixed[i] - p[i]
+        else:
+            dg[i] = V_new[i] / kf
+            rhs[i] = -(1.0 + p[i] / kf) * (V_new[i] - V_old[i]) + dt * source[i]
+    for t in range(conns.shape[0]):
+        i = conns[t, 0]
+        j = conns[t, 1]
+        c = dt * cond[t]
+        fi = fixed[i]
+        fj = fixed[j]
+        dp = p[i] - p[j]
+        off[t] = 0.0
+        if not fi:
+            rhs[i] -= c * dp
+            dg[i] += c
+        if not fj:
+            rhs[j] += c * dp
+            dg[j] += c
+        if not fi and not fj:
+            off[t] = c
+        elif fi and not fj:
+            rhs[j] += c * (p_fixed[i] - p[i])
+        elif fj and not fi:
+            rhs[i] += c * (p_fixed[j] - p[j])
+
+
+@numba.njit(cache=True)
+def fill_csr(pos, diag, dg, off, data):
+    """CSR values of the system from its throat form (``assemble_throats``)."""
+    data[:] = 0.0
+    for i in range(diag.shape[0]):
+        data[diag[i]] = dg[i]
+    for t in range(off.shape[0]):
+        data[pos[t, 2]] -= off[t]
+        data[pos[t, 3]] -= off[t]
+
+
+@numba.njit(cache=True)
+def _residual_t(conns, off, dg, rhs, x, r, V, kf):
+    """r = rhs - A x (throat form); returns max_i |r_i| Kf / V_i (Pa)."""
+    n = rhs.shape[0]
+    for i in range(n):
+        r[i] = rhs[i] - dg[i] * x[i]
+    for t in range(conns.shape[0]):
+        i = conns[t, 0]
+        j = conns[t, 1]
+        o = off[t]
+        r[i] += o * x[j]
+        r[j] += o * x[i]
+    worst = 0.0
+    for i in range(n):
+        e = abs(r[i]) * kf / V[i]
+        if e > worst:
+            worst = e
+    return worst
+
+
+@numba.njit(cache=True)
+def _matvec_dot_t(conns, off, dg, x, y):
+    """y = A x (throat form); returns x.y."""
+    n = x.shape[0]
+    for i in range(n):
+        y[i] = dg[i] * x[i]
+    for t in range(conns.shape[0]):
+        i = conns[t, 0]
+        j = conns[t, 1]
+        o = off[t]
+        y[i] -= o * x[j]
+        y[j] -= o * x[i]
+    d = 0.0
+    for i in range(n):
+        d += x[i] * y[i]
+    return d
+
+
+@numba.njit(cache=True)
 def csr_matvec(indptr, indices, data, x, y):
     for r in range(y.shape[0]):
         s = 0.0
@@ -157,6 +257,66 @@ def update_contents(conns, cond, dt, p_new, fixed, source, m, drained):
 
 
 @numba.njit(cache=True)
+def _finish_step(conns, cond, dt, delta, p, fixed, p_fixed, source, m, V_new, kf, drained, pn):
+    """After the solve, in place: ``pn = p + delta``; contents updated with the throat fluxes of ``pn``
+    (``update_contents``); drained pores reset to ``p_fixed`` with content ``V (1 + p_fixed / Kf)``, what they
+    do not keep going to ``drained``; ``p = Kf (m / V - 1)`` on free pores.  Returns (total drained volume,
+    total imposed inflow over free pores, ok); ok is False (and nothing is changed) if ``pn`` is not finite."""
+    n = p.shape[0]
+    for i in range(n):
+        v = p[i] + delta[i]
+        if not np.isfinite(v):
+            return 0.0, 0.0, False
+        pn[i] = v
+    update_contents(conns, cond, dt, pn, fixed, source, m, drained)
+    dsum = 0.0
+    ssum = 0.0
+    for i in range(n):
+        if fixed[i]:
+            m_new = V_new[i] * (1.0 + p_fixed[i] / kf)
+            # fluid to the reservoir: what flowed into the drained pore minus what it keeps
+            drained[i] -= m_new - m[i]
+            m[i] = m_new
+            p[i] = p_fixed[i]
+            dsum += drained[i]
+        else:
+            ssum += source[i]
+            p[i] = kf * (m[i] / V_new[i] - 1.0)
+    return dsum, dt * ssum, True
+
+
+@numba.njit(cache=True)
+def _axpy2_check(x, r, pp, q, a, V, kf):
+    """x += a pp; r -= a q; returns max_i |r_i| Kf / V_i."""
+    worst = 0.0
+    for i in range(x.shape[0]):
+        x[i] += a * pp[i]
+        ri = r[i] - a * q[i]
+        r[i] = ri
+        e = abs(ri) * kf / V[i]
+        if e > worst:
+            worst = e
+    return worst
+
+
+@numba.njit(cache=True)
+def _absmax(a):
+    s = 0.0
+    for i in range(a.shape[0]):
+        v = abs(a[i])
+        if v > s:
+            s = v
+    return s
+
+
+@numba.njit(cache=True)
+def _extrapolate(x, prev, xe):
+    """xe = 2 x - prev."""
+    for i in range(x.shape[0]):
+        xe[i] = 2.0 * x[i] - prev[i]
+
+
+@numba.njit(cache=True)
 def _dot(a, b):
     """Serial dot product (numpy's BLAS dot spins threads on a busy machine: 1000x slower here)."""
     s = 0.0
@@ -166,88 +326,23 @@ def _dot(a, b):
 
 
 @numba.njit(cache=True)
-def _axpy2(x, r, pp, q, a):
-    """x += a pp; r -= a q."""
-    for i in range(x.shape[0]):
-        x[i] += a * pp[i]
-        r[i] -= a * q[i]
-
-
-@numba.njit(cache=True)
 def _xpby(pp, z, beta):
     """pp = z + beta pp."""
     for i in range(pp.shape[0]):
         pp[i] = z[i] + beta * pp[i]
 
 
-@numba.njit(cache=True)
-def _resid_check(r, V, kf, tol):
-    """max_i |r_i| Kf / V_i (the pressure error of the content update) <= tol ?"""
-    worst = 0.0
-    for i in range(r.shape[0]):
-        e = abs(r[i]) * kf / V[i]
-        if e > worst:
-            worst = e
-    return worst
-
-
-@numba.njit(cache=True)
-def _lu_solve(Lp, Li, Lx, Up, Ui, Ux, perm_r, perm_c, b, w, x):
-    """x = A^{-1} b from SuperLU factors ``Pr A Pc = L U`` (CSC L unit-lower, CSC U upper): column sweeps
-    (streaming, serial), accumulated in float64 whatever the factors' precision."""
-    n = b.shape[0]
-    for i in range(n):
-        w[perm_r[i]] = b[i]
-    for j in range(n):
-        wj = w[j]
-        if wj != 0.0:
-            for k in range(Lp[j], Lp[j + 1]):
-                i = Li[k]
-                if i > j:
-                    w[i] -= Lx[k] * wj
-    for j in range(n - 1, -1, -1):
-        # diagonal of U is the last entry of column j (sorted indices)
-        d = Ux[Up[j + 1] - 1]
-        wj = w[j] / d
-        w[j] = wj
-        if wj != 0.0:
-            for k in range(Up[j], Up[j + 1] - 1):
-                w[Ui[k]] -= Ux[k] * wj
-    for i in range(n):
-        x[i] = w[perm_c[i]]
-
-
-class _LUSolve:
-    """Callable x = A^{-1} r with the factors of a SuperLU object in numba column sweeps."""
-
-    def __init__(self, lu):
-        L = lu.L.tocsc()
-        U = lu.U.tocsc()
-        L.sort_indices()
-        U.sort_indices()
-        # int32 indices and float32 values: half the memory traffic of the (bandwidth-bound) sweeps; CG
-        # corrects the preconditioner's single precision
-        self.L = (L.indptr.astype(np.int64), L.indices.astype(np.int32), L.data.astype(np.float32))
-        self.U = (U.indptr.astype(np.int64), U.indices.astype(np.int32), U.data.astype(np.float32))
-        self.perm_r = lu.perm_r.astype(np.int64)
-        self.perm_c = lu.perm_c.astype(np.int64)
-        self.w = np.zeros(lu.shape[0])
-        self.nnz = L.nnz + U.nnz
-
-    def __call__(self, r, out=None):
-        if out is None:
-            out = np.empty_like(r)
-        _lu_solve(*self.L, *self.U, self.perm_r, self.perm_c, r, self.w, out)
-        return out
-
-
 class FlowSolver:
     """Pressure solver on a fixed network topology (``n`` pores, ``conns`` (Nth,2))."""
 
     def __init__(self, n, conns, kf, mu, solver="lu-pcg", rtol=1e-6, atol=1e-3, maxiter=2000,
-                 refactor_iters=8):
+                 refactor_iters=8, xy=None, ordering="auto"):
         if solver not in SOLVERS:
             raise ValueError(f"solver = {solver!r}; expected one of {SOLVERS}")
+        if ordering not in ORDERINGS:
+            raise ValueError(f"ordering = {ordering!r}; expected one of {ORDERINGS}")
+        if ordering == "nd" and xy is None:
+            raise ValueError("ordering = 'nd' needs xy (pore centroids, m)")
         if not kf > 0:
             raise ValueError(f"bulk_modulus = {kf} Pa; expected > 0 Pa")
         if not mu > 0:
@@ -268,7 +363,16 @@ class FlowSolver:
         self.maxiter = int(maxiter)
         self.refactor_iters = int(refactor_iters)
         self.indptr, self.indices, self.pos, self.diag = csr_pattern(self.n, self.conns)
+        if ordering == "auto":
+            ordering = "nd" if (xy is not None and self.n >= ND_MIN_PORES) else "mmd"
+        self.ordering = ordering
+        self._xy = None if xy is None else np.array(xy, dtype=np.float64).reshape(-1, 2)
+        self._pre = None           # nested-dissection permutation (new -> old), computed at the first factor
+        self.t_order = 0.0
         self.data = np.zeros(len(self.indices))
+        self.dg = np.zeros(self.n)
+        self.off = np.zeros(len(self.conns))
+        self._csr_stale = True
         self.rhs = np.zeros(self.n)
         self.delta = np.zeros(self.n)
         self.drained = np.zeros(self.n)
@@ -286,32 +390,63 @@ class FlowSolver:
         self._q = np.zeros(self.n)
         self._pp = np.zeros(self.n)
         self._prev = np.zeros(self.n)
+        self._xe = np.zeros(self.n)
+        self._pn = np.zeros(self.n)
         self._have_prev = False
 
     # ---------------------------------------------------------------- linear algebra
     def matrix(self):
+        """The assembled system as a CSR matrix."""
+        if self._csr_stale:
+            fill_csr(self.pos, self.diag, self.dg, self.off, self.data)
+            self._csr_stale = False
         return sp.csr_matrix((self.data, self.indices, self.indptr), shape=(self.n, self.n))
 
     def _factor(self):
         import time
         t0 = time.perf_counter()
         self._excess = 0.0
-        A = self.matrix()
         if self.solver == "cholmod-pcg":
             from sksparse.cholmod import cholesky
-            f = cholesky(A.tocsc())
+            f = cholesky(self.matrix().tocsc())
             self._fac = f
+        elif self.ordering == "nd":
+            if self._pre is None:
+                self._setup_nd()
+                t0 += self.t_order       # once per topology: not part of the refactoring price
+            # the CSR pattern is symmetric: the permuted CSR arrays are those of the permuted CSC matrix
+            self.matrix()
+            Ap = sp.csc_matrix((self.data[self._pmap], self._pidx, self._pptr), shape=(self.n, self.n))
+            lu = spla.splu(Ap, permc_spec="NATURAL", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+            self._fac = LUSolve(lu, self._pre)
         else:
-            lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+            lu = spla.splu(self.matrix().tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                            options=dict(SymmetricMode=True))
-            self._fac = _LUSolve(lu)
+            self._fac = LUSolve(lu)
         self.n_factor += 1
         self._t_factor = time.perf_counter() - t0
 
+    def _setup_nd(self):
+        """Nested-dissection permutation of the pore graph and the map from CSR data to the permuted matrix
+        (the pattern is fixed for this solver's topology, so this is done once)."""
+        import time
+        t0 = time.perf_counter()
+        pre = nested_dissection(self.indptr, self.indices, self._xy, leaf=ND_LEAF)
+        nnz = len(self.indices)
+        M = sp.csr_matrix((np.arange(1, nnz + 1, dtype=np.float64), self.indices, self.indptr),
+                          shape=(self.n, self.n))
+        Mp = M[pre][:, pre].tocsc()
+        Mp.sort_indices()
+        self._pmap = (Mp.data - 1.0).astype(np.int64)
+        self._pidx = Mp.indices.copy()
+        self._pptr = Mp.indptr.copy()
+        self._pre = pre
+        self.t_order = time.perf_counter() - t0
+
     def _precond(self, r, out):
         if self.solver == "jacobi-pcg":
-            np.divide(r, self.data[self.diag], out=out)
-        elif isinstance(self._fac, _LUSolve):
+            np.divide(r, self.dg, out=out)
+        elif isinstance(self._fac, LUSolve):
             self._fac(r, out)
         else:
             out[:] = self._fac(r)
@@ -338,24 +473,32 @@ class FlowSolver:
         self.last_iters = it
         self.total_iters += it
 
+    def _precond_dot(self, r, out):
+        """out = M^{-1} r; returns r.out."""
+        if isinstance(self._fac, LUSolve):
+            return self._fac.solve_dot(r, out)
+        self._precond(r, out)
+        return _dot(r, out)
+
     def _pcg(self, V):
+        # fused kernels: one pass over the vectors per operation pair (matvec + residual check, matvec + dot,
+        # update + residual check, preconditioner + dot)
+        A = (self.conns, self.off, self.dg)
         x = self.delta
         r, z, q, pp = self._r, self._z, self._q, self._pp
-        csr_matvec(self.indptr, self.indices, self.data, x, q)
-        np.subtract(self.rhs, q, out=r)
         tol = max(self.atol, self.rtol * self._pscale)
-        res = _resid_check(r, V, self.kf, tol)
+        res = _residual_t(*A, self.rhs, x, r, V, self.kf)
         # warm start: the last increment, or its linear extrapolation 2 d1 - d2 when that fits better
         # (smooth transients); one extra matvec
         if self._have_prev:
-            xe = 2.0 * x - self._prev
-            csr_matvec(self.indptr, self.indices, self.data, xe, q)
-            np.subtract(self.rhs, q, out=z)
-            rese = _resid_check(z, V, self.kf, tol)
+            xe = self._xe
+            _extrapolate(x, self._prev, xe)
+            rese = _residual_t(*A, self.rhs, xe, z, V, self.kf)
             if rese < res:
-                self._prev[:] = x
-                x[:] = xe
-                r[:] = z
+                # rotate buffers: prev <- x, x <- xe, r <- z (no copies)
+                self._prev, self.delta, self._xe = x, xe, self._prev
+                self._r, self._z = z, r
+                x, r, z = xe, z, r
                 res = rese
             else:
                 self._prev[:] = x
@@ -364,21 +507,17 @@ class FlowSolver:
             self._have_prev = True
         if res <= tol:
             return 0
-        self._precond(r, z)
+        rz = self._precond_dot(r, z)
         pp[:] = z
-        rz = _dot(r, z)
         for it in range(1, self.maxiter + 1):
-            csr_matvec(self.indptr, self.indices, self.data, pp, q)
-            pq = _dot(pp, q)
+            pq = _matvec_dot_t(*A, pp, q)
             if not pq > 0:
                 raise InstabilityError("pressure solve: matrix not positive definite (p.Ap <= 0)", iteration=it,
                                        pAp=float(pq))
             a = rz / pq
-            _axpy2(x, r, pp, q, a)
-            if _resid_check(r, V, self.kf, tol) <= tol:
+            if _axpy2_check(x, r, pp, q, a, V, self.kf) <= tol:
                 return it
-            self._precond(r, z)
-            rz_new = _dot(r, z)
+            rz_new = self._precond_dot(r, z)
             _xpby(pp, z, rz_new / rz)
             rz = rz_new
         raise InstabilityError("pressure solve did not converge", iterations=self.maxiter,
@@ -391,25 +530,18 @@ class FlowSolver:
         if sig != self._fixed_sig:
             self._fac = None
             self._fixed_sig = sig
-        assemble(self.conns, self.pos, self.diag, cond, dt, V_new, V_old, p, self.kf, fixed, p_fixed, source,
-                 self.data, self.rhs)
-        self._pscale = float(np.abs(p).max()) if p.size else 0.0
+        assemble_throats(self.conns, cond, dt, V_new, V_old, p, self.kf, fixed, p_fixed, source, self.dg,
+                         self.off, self.rhs)
+        self._csr_stale = True
+        self._pscale = _absmax(p)
         self.solve(V_new)
-        pn = p + self.delta
-        if not np.all(np.isfinite(pn)):
+        dsum, ssum, ok = _finish_step(self.conns, cond, dt, self.delta, p, fixed, p_fixed, source, m, V_new,
+                                      self.kf, self.drained, self._pn)
+        if not ok:
             raise InstabilityError("pore pressure became non-finite", dt=dt, max_abs_delta=float(
                 np.nanmax(np.abs(self.delta))))
-        update_contents(self.conns, cond, dt, pn, fixed, source, m, self.drained)
-        free = ~fixed
-        m_fix_old = m[fixed]
-        m_fix_new = V_new[fixed] * (1.0 + p_fixed[fixed] / self.kf)
-        # fluid to the reservoir: what flowed into the drained pores minus what they keep
-        self.drained[fixed] -= m_fix_new - m_fix_old
-        self.drained_volume += float(self.drained.sum())
-        self.source_volume += dt * float(source[free].sum())
-        p[free] = self.kf * (m[free] / V_new[free] - 1.0)
-        p[fixed] = p_fixed[fixed]
-        m[fixed] = m_fix_new
+        self.drained_volume += dsum
+        self.source_volume += ssum
         return self.delta
 
     def invalidate(self):

@@ -47,6 +47,10 @@ def tri_local(t, tris, tshift, vpos, h):
     v0 = tris[t, 0]
     v1 = tris[t, 1]
     v2 = tris[t, 2]
+    if h[0, 0] == 0.0 and h[0, 1] == 0.0 and h[1, 0] == 0.0 and h[1, 1] == 0.0:
+        # walled box (h = 0): the shift terms are exact zeros; skip reading ``tshift`` (memory traffic)
+        return (vpos[v1, 0] - vpos[v0, 0], vpos[v1, 1] - vpos[v0, 1], vpos[v2, 0] - vpos[v0, 0],
+                vpos[v2, 1] - vpos[v0, 1])
     s1x = tshift[t, 1, 0] - tshift[t, 0, 0]
     s1y = tshift[t, 1, 1] - tshift[t, 0, 1]
     s2x = tshift[t, 2, 0] - tshift[t, 0, 0]
@@ -63,6 +67,8 @@ def edge_vec(t, k, j, tris, tshift, vpos, h):
     """Vector from local vertex k to local vertex j of triangle t (bit-identical across triangles)."""
     vk = tris[t, k]
     vj = tris[t, j]
+    if h[0, 0] == 0.0 and h[0, 1] == 0.0 and h[1, 0] == 0.0 and h[1, 1] == 0.0:
+        return vpos[vj, 0] - vpos[vk, 0], vpos[vj, 1] - vpos[vk, 1]
     sx = tshift[t, j, 0] - tshift[t, k, 0]
     sy = tshift[t, j, 1] - tshift[t, k, 1]
     ex = (vpos[vj, 0] - vpos[vk, 0]) + (h[0, 0] * sx + h[0, 1] * sy)
@@ -296,6 +302,26 @@ def check_validity(tris, tshift, vpos, vrad, h, th_tri, th_loc, tol):
     return ninv, worst, iworst
 
 
+@numba.njit(cache=True)
+def vertex_positions(vgrain, pos, vpos):
+    """vpos[v] = pos[vgrain[v]] for the grain vertices (wall points, vgrain < 0, are left alone)."""
+    for v in range(vgrain.shape[0]):
+        g = vgrain[v]
+        if g >= 0:
+            vpos[v, 0] = pos[g, 0]
+            vpos[v, 1] = pos[g, 1]
+
+
+@numba.njit(cache=True)
+def vertex_positions_image(vgrain, pos, h, image, vpos):
+    """vpos[v] = pos[g] + h @ image[g], g = vgrain[v] (periodic cell: unwrapped grain positions)."""
+    for v in range(vgrain.shape[0]):
+        g = vgrain[v]
+        if g >= 0:
+            vpos[v, 0] = pos[g, 0] + (h[0, 0] * image[g, 0] + h[0, 1] * image[g, 1])
+            vpos[v, 1] = pos[g, 1] + (h[1, 0] * image[g, 0] + h[1, 1] * image[g, 1])
+
+
 class PoreGeometry:
     """Per-step geometry of a ``PoreNetwork``: vertex positions, pore areas, apertures, lengths, conductances.
 
@@ -327,12 +353,14 @@ class PoreGeometry:
         ng = net.n_grains
         if h is not None:
             self.h[:] = h
+        pos = np.asarray(pos, dtype=np.float64)
+        if pos.shape != (ng, 2):
+            raise ValueError(f"pos shape {pos.shape}; expected ({ng}, 2) (one row per grain, m)")
         if image is not None:
-            # explicit 2x2 products (a BLAS matmul spins threads on a busy machine)
-            self.vpos[:ng, 0] = pos[:, 0] + self.h[0, 0] * image[:, 0] + self.h[0, 1] * image[:, 1]
-            self.vpos[:ng, 1] = pos[:, 1] + self.h[1, 0] * image[:, 0] + self.h[1, 1] * image[:, 1]
+            image = np.asarray(image, dtype=np.int64)
+            vertex_positions_image(net.vgrain, pos, self.h, image, self.vpos)
         else:
-            self.vpos[:ng] = pos
+            vertex_positions(net.vgrain, pos, self.vpos)
         if wallpos is not None:
             wall_point_positions(net.vwall, net.vwall_s, wallpos, self.vpos)
 

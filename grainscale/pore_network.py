@@ -20,6 +20,11 @@ triangulated together; a triangle is kept (folded) when the vertex with the smal
 image, so each periodic triangle appears once.  Vertex coordinates are ``pos[g] + h @ shift``.  The kept
 triangles must tile the cell (area = det h to 1e-9 relative) or the margin is doubled and the build retried.
 
+Numbering (``spatial_sort=True``; the fluid coupling uses it): pores (triangles) are sorted along a Hilbert
+curve of their centroids, throats by their pores, and vertices along the same curve (``vgrain`` maps a vertex to
+its grain, ``vwall`` to its wall; ``spatial_order``), so that neighbours in space are neighbours in memory (cache
+locality of every per-pore kernel and of the sparse solves; the order carries no meaning otherwise).
+
 Pores are the triangles; throats the shared edges (``th_tri`` (Nth,2) pores, ``th_loc`` (Nth,2) the edge's local
 index in each: edge j is opposite vertex j).
 
@@ -36,7 +41,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["PoreNetwork", "regular_triangulation", "build_network", "wall_point_positions"]
+__all__ = ["PoreNetwork", "regular_triangulation", "build_network", "wall_point_positions", "spatial_order"]
 
 
 @dataclass
@@ -133,7 +138,45 @@ def _wall_points(vwall, vs, wp, out):
             out[v, 1] = wp[3]
 
 
-def _pair_edges(tris, tshift):
+def spatial_order(xy: np.ndarray, bits: int = 16) -> np.ndarray:
+    """Permutation that sorts points ``xy`` (n,2) along a Hilbert curve over their bounding box (2^bits cells
+    per side; ties keep their order).  Pores numbered this way are neighbours in memory when they are
+    neighbours in space, so the per-pore and per-throat kernels and the sparse solves stay in cache."""
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if len(xy) == 0:
+        return np.zeros(0, dtype=np.int64)
+    lo = xy.min(axis=0)
+    ext = max(float(np.ptp(xy[:, 0])), float(np.ptp(xy[:, 1])), 1e-300)
+    side = (1 << bits) - 1
+    q = np.clip(((xy - lo) / ext * side).astype(np.int64), 0, side)
+    key = np.empty(len(xy), dtype=np.int64)
+    _hilbert_keys(q, bits, key)
+    return np.argsort(key, kind="stable")
+
+
+@numba.njit(cache=True)
+def _hilbert_keys(q, bits, key):
+    # Hilbert index of integer cell (x, y) in a 2^bits grid (the classic rotate-and-flip loop)
+    n = 1 << bits
+    for i in range(q.shape[0]):
+        x = q[i, 0]
+        y = q[i, 1]
+        d = 0
+        s = n >> 1
+        while s > 0:
+            rx = 1 if (x & s) > 0 else 0
+            ry = 1 if (y & s) > 0 else 0
+            d += s * s * ((3 * rx) ^ ry)
+            if ry == 0:
+                if rx == 1:
+                    x = n - 1 - x
+                    y = n - 1 - y
+                x, y = y, x
+            s >>= 1
+        key[i] = d
+
+
+def _pair_edges(tris, tshift, sort_throats=False):
     """Pairs the edges of triangles: returns (throats (t1,j1,t2,j2) array, boundary (t, j) array)."""
     nt = tris.shape[0]
     t = np.repeat(np.arange(nt), 3)
@@ -161,16 +204,22 @@ def _pair_edges(tris, tshift):
     pos_first = np.nonzero(start)[0][cnt_first == 2]
     pair_second = order[pos_first + 1]
     throats = np.column_stack([t[pair_first], j[pair_first], t[pair_second], j[pair_second]])
+    # throat order follows the (spatially sorted) pores: local memory access in the throat kernels
+    if sort_throats:
+        throats = throats[np.lexsort((np.maximum(throats[:, 0], throats[:, 2]),
+                                      np.minimum(throats[:, 0], throats[:, 2])))]
     single = firsts[cnt_first == 1]
     boundary = np.column_stack([t[single], j[single]])
     return throats, boundary
 
 
 def build_network(pos, radius, walls=None, cell=None, wall_band: float | None = None,
-                  margin: float | None = None) -> PoreNetwork:
+                  margin: float | None = None, spatial_sort: bool = False) -> PoreNetwork:
     """Pore network of disks (``pos`` (N,2) m, ``radius`` (N,) m) in a walled box (``walls``: a
     ``grainscale.state.Walls`` or [x_min, x_max, y_min, y_max] in m) or a periodic cell (``cell``: a
-    ``PeriodicCell`` or its (2,2) matrix ``h``, columns = cell vectors)."""
+    ``PeriodicCell`` or its (2,2) matrix ``h``, columns = cell vectors).  ``spatial_sort``: number pores,
+    throats and vertices along a Hilbert curve (module docstring; faster kernels on large packings); off by
+    default, which keeps Qhull's numbering."""
     pos = np.ascontiguousarray(pos, dtype=np.float64).reshape(-1, 2)
     radius = np.ascontiguousarray(radius, dtype=np.float64).reshape(-1)
     n = len(radius)
@@ -181,7 +230,8 @@ def build_network(pos, radius, walls=None, cell=None, wall_band: float | None = 
     rmean = float(radius.mean())
     if cell is not None:
         h = np.asarray(getattr(cell, "h", cell), dtype=np.float64).reshape(2, 2)
-        return _build_periodic(pos, radius, h, margin if margin is not None else 6.0 * rmean + 2 * radius.max())
+        return _build_periodic(pos, radius, h, margin if margin is not None else 6.0 * rmean + 2 * radius.max(),
+                               spatial_sort)
     wp = np.asarray(getattr(walls, "pos", walls), dtype=np.float64).reshape(4)
     if not (wp[1] > wp[0] and wp[3] > wp[2]):
         raise ValueError(f"walls = {wp.tolist()} m; expected x_min < x_max and y_min < y_max")
@@ -190,10 +240,10 @@ def build_network(pos, radius, walls=None, cell=None, wall_band: float | None = 
         raise ValueError("pos: a grain centre lies on or outside the walls "
                          f"{wp.tolist()} m; expected all centres strictly inside the box")
     band = 2.0 * rmean if wall_band is None else float(wall_band)
-    return _build_walled(pos, radius, wp, band)
+    return _build_walled(pos, radius, wp, band, spatial_sort)
 
 
-def _build_walled(pos, radius, wp, band):
+def _build_walled(pos, radius, wp, band, spatial_sort=False):
     n = len(radius)
     W = wp[1] - wp[0]
     H = wp[3] - wp[2]
@@ -239,8 +289,10 @@ def _build_walled(pos, radius, wp, band):
                     "with joggled input", a.min(), a.sum() - W * H)
     else:
         raise ValueError("regular triangulation failed to tile the box even with joggled input")
+    if spatial_sort:
+        tris = tris[spatial_order(vpos[tris].mean(axis=1))]
     tshift = np.zeros((len(tris), 3, 2), dtype=np.int64)
-    throats, boundary = _pair_edges(tris, tshift)
+    throats, boundary = _pair_edges(tris, tshift, spatial_sort)
     # wall membership bitmask of each vertex (corners on two walls)
     mask = np.zeros(nv, dtype=np.int64)
     wv = vwall >= 0
@@ -257,7 +309,7 @@ def _build_walled(pos, radius, wp, band):
             wall_of[(common >> w) & 1 == 1] = w
         edge_wall[bt, bj] = wall_of
     return _finish(n, np.where(vwall < 0, np.arange(nv), -1).astype(np.int64), vwall, vwall_s, tris, tshift,
-                   edge_wall, throats, False)
+                   edge_wall, throats, False, vpos if spatial_sort else None)
 
 
 def _rmean(radius):
@@ -270,7 +322,17 @@ def _signed_areas(vpos, tris):
     return 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
 
 
-def _finish(n, vgrain, vwall, vwall_s, tris, tshift, edge_wall, throats, periodic):
+def _finish(n, vgrain, vwall, vwall_s, tris, tshift, edge_wall, throats, periodic, vxy):
+    if vxy is not None:
+        # vertices renumbered along the Hilbert curve of their positions ``vxy`` (grains keep their index in
+        # ``vgrain``): the vertex gathers of the per-pore kernels stay local whatever the grains' numbering
+        perm = spatial_order(vxy)
+        inv = np.empty(len(perm), dtype=np.int64)
+        inv[perm] = np.arange(len(perm))
+        vgrain = np.ascontiguousarray(vgrain[perm])
+        vwall = np.ascontiguousarray(vwall[perm])
+        vwall_s = np.ascontiguousarray(vwall_s[perm])
+        tris = inv[tris]
     th_tri = np.ascontiguousarray(throats[:, [0, 2]])
     th_loc = np.ascontiguousarray(throats[:, [1, 3]])
     t1, j1 = th_tri[:, 0], th_loc[:, 0]
@@ -294,7 +356,7 @@ def _finish(n, vgrain, vwall, vwall_s, tris, tshift, edge_wall, throats, periodi
                        hidden=vgrain[hidden] if len(hidden) else np.zeros(0, dtype=np.int64))
 
 
-def _build_periodic(pos, radius, h, margin):
+def _build_periodic(pos, radius, h, margin, spatial_sort=False):
     n = len(radius)
     hinv = np.linalg.inv(h)
     area = float(np.linalg.det(h))
@@ -328,8 +390,11 @@ def _build_periodic(pos, radius, h, margin):
         b = xt[:, 2] - xt[:, 0]
         sa = 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
         if abs(sa.sum() - area) <= 1e-9 * area and np.all(sa > 0):
+            if spatial_sort:
+                srt = spatial_order(xt.mean(axis=1))
+                tris, tshift = tris[srt], tshift[srt]
             try:
-                throats, boundary = _pair_edges(tris, tshift)
+                throats, boundary = _pair_edges(tris, tshift, spatial_sort)
             except ValueError:
                 boundary = np.zeros((1, 2))
             if len(boundary) == 0:
@@ -340,7 +405,7 @@ def _build_periodic(pos, radius, h, margin):
         raise ValueError(f"periodic triangulation failed to tile the cell h = {h.tolist()} m")
     edge_wall = np.full((len(tris), 3), -1, dtype=np.int64)
     return _finish(n, np.arange(n, dtype=np.int64), np.full(n, -1, dtype=np.int64), np.zeros(n), tris, tshift,
-                   edge_wall, throats, True)
+                   edge_wall, throats, True, fw @ h.T if spatial_sort else None)
 
 
 def rsa_disks(n: int, box, r_mean: float, polydispersity: float = 0.2, seed: int = 0, overlap: float = 0.0,

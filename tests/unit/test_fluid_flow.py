@@ -175,3 +175,78 @@ def test_solvers_agree(solver):
         res[s] = p.copy()
     # both converge to max(atol = 1e-3 Pa, rtol 1e-8 |p|) per pore; compare to 1e-2 Pa on 2e4 Pa
     assert np.abs(res["lu-pcg"] - res[solver]).max() <= 1e-2
+
+
+def test_nested_dissection_ordering_solves_the_same_system(monkeypatch):
+    # ordering="nd" (geometric nested dissection, pre-permuted matrix, SuperLU NATURAL) against the default MMD
+    # on one sealed + drained transient.  Leaves of 64 pores force several dissection levels on ~1300 pores.
+    import grainscale.fluid_flow as ff
+
+    monkeypatch.setattr(ff, "ND_LEAF", 64)
+    box = np.array([0, 80 * R, 0, 60 * R])
+    pos, rad = rsa_disks(600, box, R, seed=2)
+    net = build_network(pos, rad, walls=box, spatial_sort=True)
+    geo = PoreGeometry(net, rad, w0=1e-7, v_floor=1e-4 * R * R)
+    geo.update_positions(pos, wallpos=box)
+    geo.update_areas()
+    geo.update_conductances(MU)
+    n = net.n_pores
+    xy = geo.centroids()
+    perm = ff.nested_dissection(*ff.csr_pattern(n, net.th_tri)[:2], xy, leaf=64)
+    assert np.array_equal(np.sort(perm), np.arange(n))      # a permutation
+    res = {}
+    for order in ("mmd", "nd"):
+        fs = FlowSolver(n, net.th_tri, KF, MU, xy=xy, ordering=order, rtol=1e-8)
+        fixed = np.zeros(n, dtype=np.bool_)
+        fixed[net.wall_pores(3)] = True
+        pf = np.where(fixed, 0.0, 0.0)
+        src = np.zeros(n)
+        p = np.full(n, 1e4)
+        p[fixed] = 0.0
+        m = geo.area * (1 + p / KF)
+        V = geo.area.copy()
+        M0 = m.sum()
+        for k in range(5):
+            fs.step(1e-6, p, m, V, V, geo.cond, fixed, pf, src)
+        # conservation is independent of the ordering: content + drained = initial (1e-12 relative: rounding)
+        assert abs(m.sum() + fs.drained_volume - M0) <= 1e-12 * M0
+        # one CG iteration or two with the fresh factor, whatever the ordering (the factor is exact up to float32)
+        assert fs.last_iters <= 3
+        res[order] = p.copy()
+    # both converge to max(atol 1e-3 Pa, rtol 1e-8 * 1e4 Pa) per pore: agree to 1e-2 Pa
+    assert np.abs(res["mmd"] - res["nd"]).max() <= 1e-2
+
+
+def test_supernodal_sweeps_match_superlu_solve():
+    # the repacked (supernodal, float32) factor applied by the numba sweeps against SuperLU's own float64 solve of
+    # the same factorisation, on the assembled pore system (both orderings).  float32 factor values: relative
+    # error ~1e-7 per entry, amplified by the conditioning of the nearly incompressible system; 1e-3 relative
+    # to max|x| is far below what CG needs from a preconditioner, and a packing error would give O(1)
+    import scipy.sparse.linalg as spla
+
+    import grainscale.fluid_flow as ff
+
+    box = np.array([0, 80 * R, 0, 60 * R])
+    pos, rad = rsa_disks(600, box, R, seed=4)
+    net = build_network(pos, rad, walls=box, spatial_sort=True)
+    geo = PoreGeometry(net, rad, w0=1e-7, v_floor=1e-4 * R * R)
+    geo.update_positions(pos, wallpos=box)
+    geo.update_areas()
+    geo.update_conductances(MU)
+    n = net.n_pores
+    rng = np.random.default_rng(0)
+    b = rng.normal(size=n)
+    for order in ("mmd", "nd"):
+        fs = FlowSolver(n, net.th_tri, KF, MU, xy=geo.centroids(), ordering=order)
+        fixed = np.zeros(n, dtype=np.bool_)
+        fixed[net.wall_pores(3)] = True
+        z = np.zeros(n)
+        ff.assemble_throats(fs.conns, geo.cond, 1e-7, geo.area, geo.area, z, KF, fixed, z, z, fs.dg, fs.off,
+                            fs.rhs)
+        fs._csr_stale = True
+        fs._factor()
+        x = np.zeros(n)
+        d = fs._fac.solve_dot(b, x)
+        ref = spla.spsolve(fs.matrix().tocsc(), b)
+        assert np.abs(x - ref).max() <= 1e-3 * np.abs(ref).max(), order
+        assert d == pytest.approx(float(b @ x), rel=1e-12)

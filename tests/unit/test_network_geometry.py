@@ -191,3 +191,59 @@ def test_validity_detects_inverted_and_non_delaunay():
     geo.update_positions(p2, wallpos=box)
     ok, ninv, worst = geo.validity(0.05)
     assert not ok and ninv >= 1
+
+
+def _tri_set(net, pos):
+    """Triangles as sets of vertex identities independent of numbering: grain index, or the rounded position of a
+    wall point."""
+    out = set()
+    for t in net.tris:
+        ids = []
+        for v in t:
+            g = int(net.vgrain[v])
+            ids.append(("g", g) if g >= 0 else ("w", int(net.vwall[v]), round(float(net.vwall_s[v]), 12)))
+        out.add(frozenset(ids))
+    return out
+
+
+@pytest.mark.parametrize("case", [0, 1, 2])
+def test_spatial_sort_renumbers_only(case):
+    # spatial_sort=True renumbers pores, throats and vertices (Hilbert order): the triangulation (as sets of
+    # grains / wall points), the pore areas and the uniform-pressure balance must be those of the plain build
+    # (exact for the sets; areas to 1e-12: summation order; forces: same 1e-12 bars as above)
+    name, pos, rad, box = _packings()[case]
+    net0 = build_network(pos, rad, walls=box)
+    net1 = build_network(pos, rad, walls=box, spatial_sort=True)
+    assert _tri_set(net0, pos) == _tri_set(net1, pos), name
+    assert net0.n_throats == net1.n_throats
+    geo0 = _geometry(net0, pos, rad, box)
+    geo1 = _geometry(net1, pos, rad, box)
+    assert abs(geo1.raw_area_sum - geo0.raw_area_sum) <= 1e-12 * geo0.raw_area_sum
+    assert np.allclose(np.sort(geo1.area), np.sort(geo0.area), rtol=1e-12, atol=0)
+    assert np.allclose(np.sort(geo1.cond), np.sort(geo0.cond), rtol=1e-12, atol=0)
+    F = np.zeros((len(rad), 2))
+    WF = np.zeros((4, 2))
+    p0 = 2.5e5
+    pressure_forces(net1.tris, net1.tshift, geo1.vpos, geo1.vrad, net1.vgrain, geo1.h, net1.edge_wall,
+                    np.full(net1.n_pores, p0), F, WF)
+    assert np.abs(F).max() <= 1e-12 * p0 * rad.max()
+    # locality: consecutive pores are neighbours in space.  Hilbert order on ~300 pores: the mean step between
+    # consecutive centroids is about one pore size (~R); Qhull's order jumps across the box (~10 R here)
+    c = geo1.centroids()
+    step = np.linalg.norm(np.diff(c, axis=0), axis=1).mean()
+    assert step <= 2.5 * R, step
+
+
+def test_spatial_sort_periodic_same_tiling():
+    box = np.array([0, 30 * R, 0, 30 * R])
+    pos, rad = rsa_disks(120, box, R, seed=7)
+    h = np.diag([30 * R, 30 * R])
+    net = build_network(pos, rad, cell=h, spatial_sort=True)
+    geo = _geometry(net, pos, rad, h=h)
+    # same checks as the plain periodic build: exact tiling (1e-12) and zero force of a uniform pressure
+    assert abs(geo.tri_area.sum() - 900 * R * R) <= 1e-12 * 900 * R * R
+    assert net.n_pores == 2 * len(rad) and net.n_throats == 3 * len(rad)
+    F = np.zeros((len(rad), 2))
+    pressure_forces(net.tris, net.tshift, geo.vpos, geo.vrad, net.vgrain, geo.h, net.edge_wall,
+                    np.full(net.n_pores, 1e6), F, np.zeros((4, 2)))
+    assert np.abs(F).max() <= 1e-12 * 1e6 * R
