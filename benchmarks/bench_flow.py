@@ -146,8 +146,10 @@ def coupled(n=1000, steps=300, repeats=3, fluid_kw=None, seed=0):
                 rebuilds=fl.n_rebuilds, yade_ms="2.3-3.1")
 
 
-def accuracy(grains=120, t_end_tc=0.6, seed=0):
-    """Consolidation error (max |s - s_Terzaghi| / s_inf for Tv >= 0.02) against wall time over the knobs."""
+def accuracy(grains=200, t_end_tc=1.0, seed=0):
+    """Consolidation errors against wall time over the knobs: the settlement error (max |s - s_Terzaghi| / s_inf
+    for Tv >= 0.02), the deep pressure after loading (|p_deep0 - B q| / q, the scene's check) and the largest
+    deviation of the deep pressure curve from Terzaghi (Tv >= 0.02, fraction of the load)."""
     from workflows.jobs.fluid_job import FLUID, PACKING, run_consolidation
 
     base = FLUID.defaults()
@@ -165,10 +167,11 @@ def accuracy(grains=120, t_end_tc=0.6, seed=0):
         t0 = time.perf_counter()
         out = run_consolidation(pk, fd, 2e4, t_end_tc, 60000, seed=seed)
         wall = time.perf_counter() - t0
-        rows.append(dict(knob=name, grains=pk["grains"], err=out["err"], deep_p_err=abs(out["p_deep0"] / 2e4 - 1),
+        rows.append(dict(knob=name, grains=pk["grains"], err=out["err"],
+                         deep_p_err=abs(out["p_deep0"] - out["B"] * 2e4) / 2e4, p_curve_err=out["p_curve_err"],
                          wall_s=wall))
         print(f"accuracy {name:>22s}: settlement error {out['err']:.4f} of s_inf, deep p error "
-              f"{rows[-1]['deep_p_err']:.4f}, wall {wall:.1f} s", flush=True)
+              f"{rows[-1]['deep_p_err']:.4f}, p curve {out['p_curve_err']:.4f}, wall {wall:.1f} s", flush=True)
     return rows
 
 
@@ -185,14 +188,16 @@ def main(argv=None):
     ap.add_argument("--coupled", type=int, default=1000, help="grains of the coupled-step benchmark (0 = skip)")
     ap.add_argument("--accuracy", action="store_true", help="only the consolidation accuracy-cost table")
     ap.add_argument("--plot", default="", help="with --accuracy: save error-vs-wall-time plot to this PNG")
+    ap.add_argument("--acc-grains", type=int, default=200, help="with --accuracy: grains of the reference column")
     a = ap.parse_args(argv)
     if a.accuracy:
-        acc = accuracy()
+        acc = accuracy(grains=a.acc_grains)
         print()
-        print("| knob | grains | settlement error / s_inf | deep p error | wall s |")
-        print("|---|---|---|---|---|")
+        print("| knob | grains | settlement error / s_inf | deep p after loading | deep p curve | wall s |")
+        print("|---|---|---|---|---|---|")
         for r in acc:
-            print(f"| {r['knob']} | {r['grains']} | {r['err']:.4f} | {r['deep_p_err']:.4f} | {r['wall_s']:.1f} |")
+            print(f"| {r['knob']} | {r['grains']} | {r['err']:.4f} | {r['deep_p_err']:.4f} | {r['p_curve_err']:.4f} "
+                  f"| {r['wall_s']:.1f} |")
         if a.plot:
             import matplotlib
 
