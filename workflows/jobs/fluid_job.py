@@ -115,12 +115,23 @@ def dense_packing(grains=300, radius_m=1e-4, polydispersity=0.2, aspect=1.0, com
     sim = Simulation(g, w, model, gravity=(0.0, 0.0), damping=LocalDamping(0.7))
     w.max_speed = 0.05 * R / sim.dt
     compact(sim, compaction_stress_pa)
+    return fix_walls_and_rest(sim)
+
+
+def fix_walls_and_rest(sim, blocks: int = 20, block_steps: int = 200, ratio: float = 1e-3):
+    """Stop all four walls, relax in blocks of ``block_steps`` until the unbalanced-force ratio is below
+    ``ratio`` (at most ``blocks``), then start from rest: a fluid added later sees no residual motion."""
     for k in range(4):
-        w.set_velocity(k, 0.0)
-    # relax at fixed walls, then start from rest (a fluid added later sees no residual motion)
-    for _ in range(20):
-        sim.step(200)
-        if sim.unbalanced_force_ratio() < 1e-3:
+        sim.boundary.set_velocity(k, 0.0)
+    return relax_to_rest(sim, blocks, block_steps, ratio)
+
+
+def relax_to_rest(sim, blocks: int = 20, block_steps: int = 200, ratio: float = 1e-3):
+    """Step in blocks until the unbalanced-force ratio is below ``ratio`` (at most ``blocks`` blocks), then zero
+    the grain velocities and spins.  The walls keep their modes (servo or fixed)."""
+    for _ in range(int(blocks)):
+        sim.step(int(block_steps))
+        if sim.unbalanced_force_ratio() < ratio:
             break
     sim.grains.vel[:] = 0.0
     sim.grains.omega[:] = 0.0
@@ -141,15 +152,7 @@ def overconsolidate(sim, base_pa: float, peak_pa: float, steps: int = 3000):
         return sim
     _load_top(sim, peak_pa, None, steps)
     _load_top(sim, base_pa, None, steps)
-    for k in range(4):
-        sim.boundary.set_velocity(k, 0.0)
-    for _ in range(20):
-        sim.step(200)
-        if sim.unbalanced_force_ratio() < 1e-3:
-            break
-    sim.grains.vel[:] = 0.0
-    sim.grains.omega[:] = 0.0
-    return sim
+    return fix_walls_and_rest(sim)
 
 
 def add_fluid(sim, fluid: dict, **kw):

@@ -39,7 +39,7 @@ import time
 
 import numpy as np
 
-from workflows.jobs.fluid_job import FLUID, PACKING, add_fluid, dense_packing, network_permeability
+from workflows.jobs.fluid_job import FLUID, PACKING, add_fluid, dense_packing, network_permeability, relax_to_rest
 from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)
@@ -314,13 +314,7 @@ def _grain_sim_under_stress(packing, confining, seed):
     for w in (0, 1, 3):
         wl.set_stress_control(w, confining)
     wl.set_velocity(2, 0.0)
-    for _ in range(10):
-        sim.step(500)
-        if sim.unbalanced_force_ratio() < 1e-3:
-            break
-    sim.grains.vel[:] = 0.0
-    sim.grains.omega[:] = 0.0
-    return sim
+    return relax_to_rest(sim, blocks=10, block_steps=500)
 
 
 def run_gas_invasion(packing, gas, seed=0, snapshots=True):

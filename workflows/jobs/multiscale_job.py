@@ -395,6 +395,7 @@ def packing_from_file(path, packing: dict) -> dict:
     from grainscale.packing import compact
     from grainscale.simulation import Simulation
     from grainscale.state import Grains, Walls
+    from workflows.jobs.fluid_job import fix_walls_and_rest
 
     if not path.exists():
         raise ValueError(f"[multiscale] packing_file = {str(path)!r}: no such file; expected an HDF5 packing "
@@ -406,15 +407,7 @@ def packing_from_file(path, packing: dict) -> dict:
                      gravity=(0.0, 0.0), damping=LocalDamping(0.7))
     w.max_speed = 0.05 * float(np.mean(pk.radius)) / sim.dt
     compact(sim, packing["compaction_stress_pa"])
-    for k in range(4):
-        w.set_velocity(k, 0.0)
-    for _ in range(20):
-        sim.step(200)
-        if sim.unbalanced_force_ratio() < 1e-3:
-            break
-    sim.grains.vel[:] = 0.0
-    sim.grains.omega[:] = 0.0
-    return sim.state_dict()
+    return fix_walls_and_rest(sim).state_dict()
 
 
 def stage_parameters(ctx, pstate):
