@@ -25,11 +25,9 @@ import subprocess
 import sys
 import time
 
-# Idle OpenMP threads sleep instead of spinning: on a shared (busy) machine spinning threads burn CPU that the
-# working threads need and wreck both the wall time and the per-CPU figures.  Must be set before numba's
-# OpenMP layer loads; override by setting it yourself.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
+# OpenMP waiting: grainscale.integrate sets a short bounded spin (GOMP_SPINCOUNT, see the comment there) unless
+# OMP_WAIT_POLICY or GOMP_SPINCOUNT is set; --omp-wait below overrides it for this run.  Effective only before
+# numba's OpenMP layer loads (at the first parallel call, i.e. after the argument parsing in main()).
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -48,16 +46,29 @@ def make_sim(n, parallel, seed=0):
                       damping=LocalDamping(0.1), parallel=parallel)
 
 
-def time_steps(sim, steps, repeats):
-    sim.step(5)                       # JIT warm (compiled on first use) and list built
-    walls, cpus, ncs = [], [], []
+def time_steps(sims, steps, repeats):
+    """Interleaved timing of several simulations (name -> (sim, threads)): each repeat steps every variant
+    once, so that all variants see the same machine load.  Returns name -> (median wall s, median CPU s,
+    median contacts, list of wall s) and the 1-minute load averages before each repeat."""
+    for sim, thr in sims.values():
+        if thr:
+            numba.set_num_threads(thr)
+        sim.step(5)                   # JIT warm (compiled on first use) and list built
+    rec = {k: ([], [], []) for k in sims}
+    loads = []
     for _ in range(repeats):
-        w0, c0 = time.perf_counter(), time.process_time()
-        sim.step(steps)
-        walls.append(time.perf_counter() - w0)
-        cpus.append(time.process_time() - c0)
-        ncs.append(sim.n_contacts)
-    return statistics.median(walls), statistics.median(cpus), statistics.median(ncs)
+        loads.append(os.getloadavg()[0])
+        for k, (sim, thr) in sims.items():
+            if thr:
+                numba.set_num_threads(thr)
+            w0, c0 = time.perf_counter(), time.process_time()
+            sim.step(steps)
+            rec[k][0].append(time.perf_counter() - w0)
+            rec[k][1].append(time.process_time() - c0)
+            rec[k][2].append(sim.n_contacts)
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    return {k: (statistics.median(w), statistics.median(c), statistics.median(n), w)
+            for k, (w, c, n) in rec.items()}, loads
 
 
 def compile_time():
@@ -83,42 +94,57 @@ def main(argv=None):
     ap.add_argument("--threads", default="1,2", help="thread counts of the parallel runs")
     ap.add_argument("--million", action="store_true", help="also build and step a 1 M-disk packing")
     ap.add_argument("--no-compile", action="store_true", help="skip the cached-compile subprocess")
+    ap.add_argument("--omp-wait", default="default", choices=("default", "passive", "active"),
+                    help="OpenMP waiting of idle threads: the library default (a short bounded spin, see "
+                         "grainscale.integrate), passive (sleep at once) or active (spin without bound)")
     a = ap.parse_args(argv)
+    if a.omp_wait != "default":       # before numba's OpenMP layer loads (first parallel call)
+        os.environ["OMP_WAIT_POLICY"] = a.omp_wait.upper()
+        os.environ.pop("GOMP_SPINCOUNT", None)
     sizes = [int(s) for s in a.sizes.split(",") if s]
     threads = [int(t) for t in a.threads.split(",") if t]
     maxthr = numba.config.NUMBA_NUM_THREADS
     rows, fig = [], {"sizes": {}}
+    fig["omp_wait_policy"] = os.environ.get("OMP_WAIT_POLICY")
+    fig["gomp_spincount"] = os.environ.get("GOMP_SPINCOUNT")
+    fig["threading_layer"] = None
     for n in sizes:
-        res = {}
-        sim = make_sim(n, parallel=False)
-        w, c, nc = time_steps(sim, a.steps, a.repeats)
-        res["serial"] = dict(wall=w, cpu=c, contacts=nc)
-        bpg = sim.nbytes() / sim.grains.n
-        N = sim.grains.n
-        del sim
+        sims = {"serial": (make_sim(n, parallel=False), 0)}
         for t in threads:
             if t > maxthr:
                 continue
-            numba.set_num_threads(t)
-            sim = make_sim(n, parallel=True)
-            w, c, nc = time_steps(sim, a.steps, a.repeats)
-            res[f"parallel{t}"] = dict(wall=w, cpu=c, contacts=nc)
-            bpg_par = sim.nbytes() / sim.grains.n
-            del sim
+            numba.set_num_threads(t)                 # the parallel simulation takes one grain block per thread
+            sims[f"parallel{t}"] = (make_sim(n, parallel=True), t)
         numba.set_num_threads(maxthr)
+        N = sims["serial"][0].grains.n
+        bpg = sims["serial"][0].nbytes() / N
+        bpg_par = max(s.nbytes() for k, (s, _) in sims.items() if k != "serial") / N if len(sims) > 1 \
+            else float("nan")
+        res, loads = time_steps(sims, a.steps, a.repeats)
+        try:
+            fig["threading_layer"] = numba.threading_layer()
+        except ValueError:
+            pass
+        del sims
         out = {}
-        for k, v in res.items():
+        for k, (w, c, nc, ws) in res.items():
             st = a.steps
-            out[k] = {"ms_per_step_wall": 1e3 * v["wall"] / st,
-                      "particle_steps_per_cpu_s": N * st / v["cpu"],
-                      "contact_steps_per_cpu_s": v["contacts"] * st / v["cpu"],
-                      "contact_steps_per_wall_s": v["contacts"] * st / v["wall"],
-                      "contacts": v["contacts"]}
+            out[k] = {"ms_per_step_wall": 1e3 * w / st,
+                      "ms_per_step_wall_repeats": [1e3 * x / st for x in ws],
+                      "particle_steps_per_cpu_s": N * st / c,
+                      "contact_steps_per_cpu_s": nc * st / c,
+                      "contact_steps_per_wall_s": nc * st / w,
+                      "contacts": nc}
             rows.append((N, k, out[k]))
-        best2 = max((out[k]["contact_steps_per_wall_s"] for k in out if k == "parallel2"), default=float("nan"))
-        out["speedup_2_threads"] = best2 / out["serial"]["contact_steps_per_wall_s"]
+        if "parallel2" in out:
+            out["speedup_2_threads"] = out["serial"]["ms_per_step_wall"] / out["parallel2"]["ms_per_step_wall"]
+            out["cpu_efficiency_2_threads"] = (out["parallel2"]["contact_steps_per_cpu_s"]
+                                               / out["serial"]["contact_steps_per_cpu_s"])
+        else:
+            out["speedup_2_threads"] = out["cpu_efficiency_2_threads"] = float("nan")
+        out["loadavg_1min"] = loads + [os.getloadavg()[0]]
         out["bytes_per_grain_serial"] = bpg
-        out["bytes_per_grain_parallel"] = bpg_par if threads else float("nan")
+        out["bytes_per_grain_parallel"] = bpg_par
         fig["sizes"][str(N)] = out
     print(f"{'grains':>8} {'variant':>10} {'ms/step':>9} {'Mpart-st/cpu-s':>15} {'Mcont-st/cpu-s':>15} "
           f"{'Mcont-st/wall-s':>16} {'contacts':>9}")
@@ -127,8 +153,12 @@ def main(argv=None):
               f"{o['contact_steps_per_cpu_s'] / 1e6:>15.2f} {o['contact_steps_per_wall_s'] / 1e6:>16.2f} "
               f"{o['contacts']:>9}")
     for N, o in fig["sizes"].items():
-        print(f"{N:>8}: speed-up 2 threads / serial (wall) = {o['speedup_2_threads']:.2f}; bytes per grain "
+        print(f"{N:>8}: speed-up 2 threads / serial (wall, medians) = {o['speedup_2_threads']:.2f}; CPU efficiency "
+              f"2 threads / serial (contact-steps per CPU s) = {o['cpu_efficiency_2_threads']:.2f}; 1-min load "
+              f"average during the repeats {', '.join(f'{x:.2f}' for x in o['loadavg_1min'])}; bytes per grain "
               f"serial {o['bytes_per_grain_serial']:.0f}, parallel {o['bytes_per_grain_parallel']:.0f}")
+    print(f"threading layer {fig['threading_layer']}, OMP_WAIT_POLICY={fig['omp_wait_policy']}, "
+          f"GOMP_SPINCOUNT={fig['gomp_spincount']}")
     if a.million:
         t0 = time.perf_counter()
         sim = make_sim(1_000_000, parallel=False)

@@ -29,7 +29,10 @@ Kernels: ``forces_serial`` (flat fast loop ``_fast_range`` for the plain model; 
 ``_pair`` when rolling resistance is on), ``forces_bonded_serial``; parallel variants are separate functions
 and avoid write races without atomics: ``forces_blocks_parallel`` (plain model) groups pairs by grain block
 (contiguous grain indices) so that blocks run concurrently with direct scatter and the few pairs straddling
-two blocks run afterwards (``neighbours.block_order``); ``forces_parallel`` / ``forces_bonded_parallel``
+two blocks run afterwards (``neighbours.block_order``); in the fused parallel time loop
+(``integrate.run_fused_parallel``) the straddling pairs run inside the parallel region instead, evaluated by
+the threads of both their blocks, each adding the force to its own grain (``_fast_straddle``), so that no
+serial pass remains; ``forces_parallel`` / ``forces_bonded_parallel``
 (rolling, bonds) run the pair pass in chunks storing each pair's force and torques, then gather per grain
 through a CSR list (``neighbours.grain_csr``).
 """
@@ -258,9 +261,12 @@ def _fast_range(lo, hi, pos, vel, omega, radius, mass, a, b, hist, fn_out, par, 
     worst = -1
     nc = 0
     eel = 0.0
-    for k in range(lo, hi):
-        i = a[k]
-        j = b[k]
+    for ks_ in range(lo, hi):
+        # unsigned indices: numba then skips the negative-index wrap-around test on every array access (the
+        # loop starts at a run-time lo and i, j are loaded values, so LLVM cannot drop it), ~1/4 of the time
+        k = np.uint64(ks_)
+        i = np.uint64(a[k])
+        j = np.uint64(b[k])
         dx = pos[j, 0] - pos[i, 0]
         dy = pos[j, 1] - pos[i, 1]
         n0 = np.floor(hinv[0, 0] * dx + hinv[0, 1] * dy + 0.5)
@@ -315,7 +321,105 @@ def _fast_range(lo, hi, pos, vel, omega, radius, mass, a, b, hist, fn_out, par, 
         r = ov / min(ri, rj)
         if r > mx or r != r:
             mx = r
-            worst = k
+            worst = ks_
+    stats[0] = dfr
+    stats[1] = dda
+    stats[2] = mx
+    stats[3] = worst
+    stats[4] = nc
+    stats[5] = 0.5 * eel / kn
+    stats[6] = 0
+
+
+@njit(cache=True, error_model="numpy")
+def _fast_straddle(t, lo, hi, slist, nblk, base, pos, vel, omega, radius, mass, a, b, sh_old, sh_new, fn_out, par,
+                   h, hinv, L, dt, force, torque, stats):
+    """The pairs straddling two grain blocks, as seen from block t (``slist[lo:hi]``: indices of the pairs that
+    touch block t, ascending): the arithmetic of ``_fast_range``, but each pair adds its force only to its
+    grain in block t, so that the threads of both blocks can evaluate the pair concurrently (each pair is
+    computed twice, once per side).  The shear force is read from ``sh_old[k - base]``, which nobody writes
+    during the step; the thread of the block of grain a (the pair's owner) writes the new one to
+    ``sh_new[k - base]``, writes ``fn_out[k]`` and counts the pair in ``stats`` (so that each pair is counted
+    once).  With pairs taken in ascending order, a grain's forces are summed in the order of a serial pass
+    over the straddling pairs after the block's own pairs."""
+    kn = par[0]
+    ks = par[1]
+    mu = par[2]
+    beta = par[3]
+    N = pos.shape[0]
+    dfr = 0.0
+    dda = 0.0
+    mx = 0.0
+    worst = -1
+    nc = 0
+    eel = 0.0
+    for q in range(lo, hi):
+        ks_ = slist[q]
+        k = np.uint64(ks_)               # unsigned indices: see _fast_range
+        i = np.uint64(a[k])
+        j = np.uint64(b[k])
+        own = (np.int64(a[k]) * nblk) // N == t
+        dx = pos[j, 0] - pos[i, 0]
+        dy = pos[j, 1] - pos[i, 1]
+        n0 = np.floor(hinv[0, 0] * dx + hinv[0, 1] * dy + 0.5)
+        n1 = np.floor(hinv[1, 0] * dx + hinv[1, 1] * dy + 0.5)
+        dx -= h[0, 0] * n0 + h[0, 1] * n1
+        dy -= h[1, 0] * n0 + h[1, 1] * n1
+        ri = radius[i]
+        rj = radius[j]
+        rsum = ri + rj
+        d2 = dx * dx + dy * dy
+        if d2 >= rsum * rsum:
+            if own:
+                sh_new[ks_ - base] = 0.0
+                fn_out[k] = 0.0
+            continue
+        dist = math.sqrt(d2)
+        inv = 1.0 / dist
+        nx = dx * inv
+        ny = dy * inv
+        ov = rsum - dist
+        dvx = vel[j, 0] - vel[i, 0] + L[0, 0] * dx + L[0, 1] * dy
+        dvy = vel[j, 1] - vel[i, 1] + L[1, 0] * dx + L[1, 1] * dy
+        vt = -dvx * ny + dvy * nx - (omega[i] * ri + omega[j] * rj)
+        fel = kn * ov
+        fn = fel
+        if beta > 0.0:
+            vn = dvx * nx + dvy * ny
+            mi = mass[i]
+            mj = mass[j]
+            cn = 2.0 * beta * math.sqrt(mi * mj / (mi + mj) * kn)
+            fn -= cn * vn
+            if own:
+                dda += cn * vn * vn * dt
+        fs = sh_old[ks_ - base] + ks * vt * dt
+        cap = mu * fel
+        if fs > cap:
+            if own:
+                dfr += cap * (fs - cap) / ks
+            fs = cap
+        elif fs < -cap:
+            if own:
+                dfr += cap * (-cap - fs) / ks
+            fs = -cap
+        fx = -fn * nx - fs * ny
+        fy = -fn * ny + fs * nx
+        if own:
+            sh_new[ks_ - base] = fs
+            fn_out[k] = fn
+            force[i, 0] += fx
+            force[i, 1] += fy
+            torque[i] += ri * fs
+            nc += 1
+            eel += fel * fel + fs * fs * (kn / ks)
+            r = ov / min(ri, rj)
+            if r > mx or r != r:
+                mx = r
+                worst = ks_
+        else:
+            force[j, 0] -= fx
+            force[j, 1] -= fy
+            torque[j] += rj * fs
     stats[0] = dfr
     stats[1] = dda
     stats[2] = mx
@@ -384,7 +488,7 @@ def forces_bonded_serial(pos, vel, omega, radius, mass, a, b, hist, fn_out, par,
                  force, torque, stats, rolling, True, bcol)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def _parallel_body(pos, vel, omega, radius, mass, a, b, hist, fn_out, par, periodic, h, hinv, L, dt,
                    force, torque, stats, rolling, bonded, bcol, cf, off, ent, nchunk):
     P = a.shape[0]

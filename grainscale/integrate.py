@@ -15,10 +15,28 @@ effective stiffness is a few k, hence the PFC choice ``dt = safety * sqrt(m_min 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit, prange
+
+# OpenMP waiting of the parallel path.  numba's "omp" threading layer runs on GNU libgomp, whose idle threads
+# spin GOMP_SPINCOUNT times (~25 ns each on the 2-core development VM) before they sleep: 300 000 (~8 ms) by
+# default, unbounded with OMP_WAIT_POLICY=ACTIVE, none with PASSIVE.  A parallel DEM step opens two regions
+# separated by a few microseconds of serial work, so threads that sleep at once pay a wake-up (0.1-0.3 ms on
+# the VM) about twice per step -- at 10k disks a step's share of work is ~0.45 ms per thread -- while long or
+# unbounded spinning burns the CPU that other processes (or this one's other thread) need on a busy machine
+# (5 x the CPU time with ACTIVE).  Default here: a short bounded spin, GOMP_SPINCOUNT_DEFAULT = 3000
+# (~75 us), which covers the gaps and the load imbalance inside a step and sleeps in the Python between
+# steps (benchmarks/results/dem.md: 10k disks on 2 quiet cores 1.6-2.1 x with it, 0.8-1.2 x passive,
+# 1.8 x active; on a busy machine 0.8-1.6 x the passive wall time at 10k disks and up to 2.6 x at 2k, where
+# ACTIVE has taken 5 x the CPU and 50 x the wall time).  Set
+# OMP_WAIT_POLICY or GOMP_SPINCOUNT yourself to override; either must be set before libgomp loads (at the
+# first parallel call), which importing this module does.  Other threading layers (tbb, workqueue) ignore it.
+GOMP_SPINCOUNT_DEFAULT = "3000"
+if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
+    os.environ["GOMP_SPINCOUNT"] = GOMP_SPINCOUNT_DEFAULT
 
 
 @dataclass
@@ -49,7 +67,7 @@ def reset_forces(force, torque, mass, gx, gy):
         torque[i] = 0.0
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def reset_forces_parallel(force, torque, mass, gx, gy):
     for i in prange(mass.shape[0]):
         force[i, 0] = mass[i] * gx
@@ -106,7 +124,7 @@ def kick(vel, omega, force, torque, mass, inertia, fixed, hdt, a, c, out):
     out[2] = arg
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def kick_parallel(vel, omega, force, torque, mass, inertia, fixed, hdt, a, c, out, nchunk):
     N = mass.shape[0]
     chunk = (N + nchunk - 1) // nchunk
@@ -115,14 +133,15 @@ def kick_parallel(vel, omega, force, torque, mass, inertia, fixed, hdt, a, c, ou
         diss = 0.0
         vmax = 0.0
         arg = -1
-        for i in range(ch * chunk, min(N, (ch + 1) * chunk)):
+        for i_ in range(ch * chunk, min(N, (ch + 1) * chunk)):
+            i = np.uint64(i_)      # unsigned index: no negative-index test per access (see contacts._fast_range)
             if fixed[i]:
                 continue
             d, v2 = _kick1(i, vel, omega, force, torque, mass, inertia, hdt, a, c)
             diss += d
             if v2 > vmax or v2 != v2:
                 vmax = v2
-                arg = i
+                arg = i_
         cst[ch, 0] = diss
         cst[ch, 1] = vmax
         cst[ch, 2] = arg
@@ -162,14 +181,15 @@ def drift(pos, vel, theta, omega, disp, dt, periodic, L):
     return m
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def drift_parallel(pos, vel, theta, omega, disp, dt, periodic, L, nchunk):
     N = pos.shape[0]
     chunk = (N + nchunk - 1) // nchunk
     cm = np.zeros(nchunk)
     for ch in prange(nchunk):
         m = 0.0
-        for i in range(ch * chunk, min(N, (ch + 1) * chunk)):
+        for i_ in range(ch * chunk, min(N, (ch + 1) * chunk)):
+            i = np.uint64(i_)      # unsigned index: no negative-index test per access (see contacts._fast_range)
             vx = vel[i, 0]
             vy = vel[i, 1]
             dxv = vx * dt
@@ -196,7 +216,7 @@ def drift_parallel(pos, vel, theta, omega, disp, dt, periodic, L, nchunk):
     return m
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def kick_drift_reset_parallel(vel, omega, force, torque, mass, inertia, fixed, hdt, a, c, pos, theta, disp, dt,
                               periodic, L, gx, gy, kout, nchunk):
     """``kick_parallel`` + ``drift_parallel`` + ``reset_forces_parallel`` in one parallel region (one fork-join
@@ -211,13 +231,14 @@ def kick_drift_reset_parallel(vel, omega, force, torque, mass, inertia, fixed, h
         vmax = 0.0
         arg = -1
         m = 0.0
-        for i in range(ch * chunk, min(N, (ch + 1) * chunk)):
+        for i_ in range(ch * chunk, min(N, (ch + 1) * chunk)):
+            i = np.uint64(i_)      # unsigned index: no negative-index test per access (see contacts._fast_range)
             if not fixed[i]:
                 d, v2 = _kick1(i, vel, omega, force, torque, mass, inertia, hdt, a, c)
                 diss += d
                 if v2 > vmax or v2 != v2:
                     vmax = v2
-                    arg = i
+                    arg = i_
             dxv = vel[i, 0] * dt
             dyv = vel[i, 1] * dt
             if periodic:
@@ -270,7 +291,7 @@ def critical_dt(mass, inertia, radius, kn, ks, beta=0.0) -> float:
 # Python dispatch of ~10 kernels per step costs ~100 us, which dominates small systems; this loop returns to
 # Python only when it is done, when the Verlet list must be rebuilt, or when the run went unstable.
 # ---------------------------------------------------------------------------------------------------------
-from .contacts import (_fast_blocks_parallel, _fast_range, _fast_serial_body, _serial_body,  # noqa: E402
+from .contacts import (_fast_range, _fast_serial_body, _fast_straddle, _serial_body,  # noqa: E402
                        reduce_block_stats)
 from .walls import servo_wall_velocities, wall_forces  # noqa: E402
 
@@ -364,58 +385,95 @@ def run_fused(nsteps, pos, vel, force, radius, mass, inertia, theta, omega, torq
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def _blocks_kick_parallel(pos, vel, omega, radius, mass, inertia, fixed, a, b, hist, fn_out, par, h, hinv, L, dt,
-                          force, torque, stats, boff, nblk, hdt, damp_a, damp_c, kout, edge, edge_idx):
-    """``contacts._fast_blocks_parallel`` followed by the closing half kick, in one parallel region: grain
-    block t's thread, once its pairs are done, kicks the grains of block t that no straddling pair touches
-    (``edge[i]`` False; their forces are then final); the straddling pairs and the kick of their grains
-    (``edge_idx``) run serially afterwards.  Only for scenes whose forces are complete after the contacts
-    (no walls).  Per grain the same arithmetic as ``kick``; kout = [dissipation, max |v|^2, argmax]."""
+                          force, torque, stats, boff, nblk, slo, slist, sh_old, sh_new, do_kick, hdt, damp_a, damp_c,
+                          kout, edge, edge_idx):
+    """All contacts, and with ``do_kick`` the closing half kick, in one parallel region without a serial part:
+    the thread of grain block t takes the pairs inside block t (``contacts._fast_range``, direct scatter),
+    then the pairs straddling block t and another block (``contacts._fast_straddle``: each such pair is
+    evaluated by both blocks' threads, each adding the force to its own grain only; shear history
+    double-buffered in sh_old/sh_new), and then -- its grains' forces being final -- kicks its grains that
+    no straddling pair touches (``edge[i]`` False: the other block's thread may still read the velocities of
+    the others); those few (``edge_idx``) are kicked after the region.  ``do_kick`` only where the forces are
+    complete after the contacts (no walls).  Per grain the same arithmetic as ``kick`` and the same summation
+    order as the block pass followed by a serial pass over the straddling pairs; kout = [dissipation,
+    max |v|^2, argmax]."""
     N = mass.shape[0]
-    cst = np.zeros((nblk + 1, 8))
+    base = boff[nblk]
+    cst = np.zeros((2 * nblk, 8))
     kst = np.zeros((nblk + 1, 3))
     for t in prange(nblk):
         _fast_range(boff[t], boff[t + 1], pos, vel, omega, radius, mass, a, b, hist, fn_out, par, h, hinv, L, dt,
                     force, torque, cst[t])
+        _fast_straddle(t, slo[t], slo[t + 1], slist, nblk, base, pos, vel, omega, radius, mass, a, b, sh_old,
+                       sh_new, fn_out, par, h, hinv, L, dt, force, torque, cst[nblk + t])
+        if do_kick:
+            diss = 0.0
+            vmax = 0.0
+            arg = -1
+            for i_ in range((t * N + nblk - 1) // nblk, ((t + 1) * N + nblk - 1) // nblk):
+                i = np.uint64(i_)      # unsigned index: no negative-index test per access (see contacts._fast_range)
+                if fixed[i] or edge[i]:
+                    continue
+                d, v2 = _kick1(i, vel, omega, force, torque, mass, inertia, hdt, damp_a, damp_c)
+                diss += d
+                if v2 > vmax or v2 != v2:
+                    vmax = v2
+                    arg = i_
+            kst[t, 0] = diss
+            kst[t, 1] = vmax
+            kst[t, 2] = arg
+    reduce_block_stats(cst, 2 * nblk, stats)
+    if do_kick:
         diss = 0.0
         vmax = 0.0
         arg = -1
-        for i in range((t * N + nblk - 1) // nblk, ((t + 1) * N + nblk - 1) // nblk):
-            if fixed[i] or edge[i]:
+        for q in range(edge_idx.shape[0]):
+            i = edge_idx[q]
+            if fixed[i]:
                 continue
             d, v2 = _kick1(i, vel, omega, force, torque, mass, inertia, hdt, damp_a, damp_c)
             diss += d
             if v2 > vmax or v2 != v2:
                 vmax = v2
                 arg = i
-        kst[t, 0] = diss
-        kst[t, 1] = vmax
-        kst[t, 2] = arg
-    _fast_range(boff[nblk], boff[nblk + 1], pos, vel, omega, radius, mass, a, b, hist, fn_out, par, h, hinv, L, dt,
-                force, torque, cst[nblk])
-    diss = 0.0
-    vmax = 0.0
-    arg = -1
-    for q in range(edge_idx.shape[0]):
-        i = edge_idx[q]
-        if fixed[i]:
-            continue
-        d, v2 = _kick1(i, vel, omega, force, torque, mass, inertia, hdt, damp_a, damp_c)
-        diss += d
-        if v2 > vmax or v2 != v2:
-            vmax = v2
-            arg = i
-    kst[nblk, 0] = diss
-    kst[nblk, 1] = vmax
-    kst[nblk, 2] = arg
-    reduce_block_stats(cst, nblk + 1, stats)
-    kout[0] = 0.0
-    kout[1] = 0.0
-    kout[2] = -1
-    for c in range(nblk + 1):
-        kout[0] += kst[c, 0]
-        if kst[c, 1] > kout[1] or kst[c, 1] != kst[c, 1]:
-            kout[1] = kst[c, 1]
-            kout[2] = kst[c, 2]
+        kst[nblk, 0] = diss
+        kst[nblk, 1] = vmax
+        kst[nblk, 2] = arg
+        kout[0] = 0.0
+        kout[1] = 0.0
+        kout[2] = -1
+        for c in range(nblk + 1):
+            kout[0] += kst[c, 0]
+            if kst[c, 1] > kout[1] or kst[c, 1] != kst[c, 1]:
+                kout[1] = kst[c, 1]
+                kout[2] = kst[c, 2]
+
+
+@njit(cache=True, error_model="numpy")
+def straddle_lists(a, b, boff, nblk, N):
+    """For each grain block t, the straddling pairs that touch it, ascending: slist[slo[t]:slo[t+1]]."""
+    slo = np.zeros(nblk + 1, dtype=np.int64)
+    for k in range(boff[nblk], boff[nblk + 1]):
+        slo[(np.int64(a[k]) * nblk) // N + 1] += 1
+        slo[(np.int64(b[k]) * nblk) // N + 1] += 1
+    for t in range(nblk):
+        slo[t + 1] += slo[t]
+    fill = slo[:-1].copy()
+    slist = np.empty(slo[nblk], dtype=np.int64)
+    for k in range(boff[nblk], boff[nblk + 1]):
+        ta = (np.int64(a[k]) * nblk) // N
+        tb = (np.int64(b[k]) * nblk) // N
+        slist[fill[ta]] = k
+        fill[ta] += 1
+        slist[fill[tb]] = k
+        fill[tb] += 1
+    return slo, slist
+
+
+@njit(cache=True)
+def _put_history(hist, shc, base):
+    for q in range(shc.shape[0]):
+        hist[base + q, 0] = shc[q]
 
 
 @njit(cache=True, error_model="numpy")
@@ -425,15 +483,32 @@ def run_fused_parallel(nsteps, pos, vel, force, radius, mass, inertia, theta, om
               skin, moved, stats, wstats, kout, energy, rolling, bonded, bcol, max_ratio, rmin, rmax, boff, nblk,
               nchunk):
     """``run_fused`` with the parallel kernels (plain frictional model, grain-block contact kernel): one
-    compiled call for many steps, so that no Python runs between the parallel regions of a step."""
+    compiled call for many steps, so that no Python runs between the parallel regions of a step.
+
+    Two parallel regions per step without walls: ``kick_drift_reset_parallel`` and ``_blocks_kick_parallel``
+    (contacts inside and across the grain blocks, then the closing kick); between them only scalar
+    bookkeeping, and after the second the kick of the grains next to a block boundary (a few per cent).
+    With walls the wall forces, the servo and the closing kick (a third region) follow the contacts.
+    Per grain the arithmetic and the summation order depend on the number of grain blocks ``nblk`` (the
+    thread count when the simulation was made), not on the threads that run the call: results are
+    reproducible for a given ``nblk``, and equal to the serial ones to round-off."""
     hdt = 0.5 * dt
     hinv = np.zeros((2, 2))      # stays 0 outside a periodic cell: the pair kernel's minimum image is then off
     L = np.zeros((2, 2))
     lengths = np.empty(4)
-    # grains touched by a pair straddling two blocks: kicked after the serial tail of those pairs
+    # straddling pairs per block, and their shear history double-buffered (rows cur / 1 - cur) for the
+    # concurrent evaluation from both sides; written back to hist on return
     N = mass.shape[0]
+    slo, slist = straddle_lists(a, b, boff, nblk, N)
+    base = boff[nblk]
+    S = boff[nblk + 1] - base
+    sh = np.empty((2, S))
+    for q in range(S):
+        sh[0, q] = hist[base + q, 0]
+    cur = 0
+    # grains touched by a straddling pair: kicked after the contact region
     edge = np.zeros(N, dtype=np.bool_)
-    for k in range(boff[nblk], boff[nblk + 1]):
+    for k in range(base, base + S):
         edge[a[k]] = True
         edge[b[k]] = True
     edge_idx = np.nonzero(edge)[0]
@@ -471,14 +546,12 @@ def run_fused_parallel(nsteps, pos, vel, force, radius, mass, inertia, theta, om
                 vm = max(vm, abs(wvel[w]))
             moved[0] += vm * dt
         moved[2] += dt
-        # forces at the new positions
-        if has_walls:
-            _fast_blocks_parallel(pos, vel, omega, radius, mass, a, b, hist, fn, par, h, hinv, L, dt, force,
-                                  torque, stats, boff, nblk)
-        else:
-            # contacts and the closing half kick in one parallel region (forces are final after the contacts)
-            _blocks_kick_parallel(pos, vel, omega, radius, mass, inertia, fixed, a, b, hist, fn, par, h, hinv, L,
-                                  dt, force, torque, stats, boff, nblk, hdt, damp_a, damp_c, kout, edge, edge_idx)
+        # forces at the new positions; without walls the closing half kick in the same region (forces are final
+        # after the contacts)
+        _blocks_kick_parallel(pos, vel, omega, radius, mass, inertia, fixed, a, b, hist, fn, par, h, hinv, L,
+                              dt, force, torque, stats, boff, nblk, slo, slist, sh[cur], sh[1 - cur], not has_walls,
+                              hdt, damp_a, damp_c, kout, edge, edge_idx)
+        cur = 1 - cur
         energy[0] += stats[0]
         energy[1] += stats[1]
         if has_walls:
@@ -492,12 +565,14 @@ def run_fused_parallel(nsteps, pos, vel, force, radius, mass, inertia, theta, om
             ratio = wstats[2]
         vmax = math.sqrt(kout[1])
         if not (ratio <= max_ratio) or not (vmax * dt <= 0.5 * rmin):
+            _put_history(hist, sh[cur], base)
             return s + 1, 2
         # rebuild now if the *next* step could exceed the skin (one step of look-ahead, factor 2 margin),
         # so that forces are never computed with a stale list
         md = math.sqrt(md2) + 2.0 * vmax * dt
         if periodic:
             if 2.0 * md + moved[1] * (2.0 * rmax + skin) >= skin:
+                _put_history(hist, sh[cur], base)
                 return s + 1, 1
         else:
             wv = 0.0
@@ -505,5 +580,7 @@ def run_fused_parallel(nsteps, pos, vel, force, radius, mass, inertia, theta, om
                 for w in range(4):
                     wv = max(wv, abs(wvel[w]))
             if 2.0 * md >= skin or md + moved[0] + 2.0 * wv * dt >= skin:
+                _put_history(hist, sh[cur], base)
                 return s + 1, 1
+    _put_history(hist, sh[cur], base)
     return nsteps, 0

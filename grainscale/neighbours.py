@@ -12,8 +12,11 @@ from its larger grain, whose scan radius ``2 r_i + skin >= r_i + r_j + skin`` co
 proportional to the area the scans cover, so a few big grains cost little.
 
 Pairs are stored as (a, b) with a < b, grouped by the grain that found them (spatially coherent), in int32.
-Tangential (shear-spring) history and other per-pair state survives rebuilds: old pairs are keyed
-``a * N + b`` and matched by binary search (``transfer_history``).
+Tangential (shear-spring) history and other per-pair state survives rebuilds: old pairs are grouped by grain
+``a`` (counting sort) and each new pair finds its old row among those of its grain (``transfer_history``, and
+``transfer_history_parallel`` for the parallel path: the same result).  For the parallel block kernels the
+pairs come in grain-block order directly from the parallel search (``build_pairs_blocks``, the same list as
+``build_pairs`` + ``block_order``).
 """
 from __future__ import annotations
 
@@ -38,8 +41,14 @@ def _bin(cell_of, ncell, cell_start, cell_items):
 
 @njit(cache=True, error_model="numpy")
 def _scan_grain(i, pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, hinv,
-                cell_start, cell_items, out_a, out_b, start, fill):
-    """Count (fill=False) or write (fill=True, from index start) the partners of grain i that rank below it."""
+                cell_start, cell_items, out_a, out_b, start, fill, nblk, start_st):
+    """Count (fill=False) or write (fill=True) the partners of grain i that rank below it.
+
+    nblk = 0: every pair goes to the one output stream from index ``start``; returns (count, 0).
+    nblk > 0 (grain blocks, block of grain g = g * nblk // N): pairs whose partner lies in grain i's block go
+    from index ``start``, pairs straddling two blocks from ``start_st``; returns (interior count, straddling
+    count).  Within each stream the pairs keep the scan order, so the output is that of the plain scan
+    followed by a stable sort on the block label (``block_order``)."""
     ri = radius[i]
     xi = pos[i, 0]
     yi = pos[i, 1]
@@ -67,19 +76,23 @@ def _scan_grain(i, pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, hi
         hi0 = min(cx + m0, nx - 1)
         lo1 = max(cy - m1, 0)
         hi1 = min(cy + m1, ny - 1)
+    N = pos.shape[0]
+    bi = (np.int64(i) * nblk) // N if nblk > 0 else 0
     n = 0
+    nst = 0
     for gy in range(lo1, hi1 + 1):
         yy = gy % ny
         for gx in range(lo0, hi0 + 1):
             xx = gx % nx
             cc = yy * nx + xx
             for q in range(cell_start[cc], cell_start[cc + 1]):
-                j = cell_items[q]
-                rj = radius[j]
+                j = cell_items[np.uint64(q)]
+                ju = np.uint64(j)      # unsigned index: no negative-index test per access (contacts._fast_range)
+                rj = radius[ju]
                 if rj > ri or (rj == ri and j >= i):
                     continue
-                dx = pos[j, 0] - xi
-                dy = pos[j, 1] - yi
+                dx = pos[ju, 0] - xi
+                dy = pos[ju, 1] - yi
                 if periodic:
                     s0 = hinv[0, 0] * dx + hinv[0, 1] * dy
                     s1 = hinv[1, 0] * dx + hinv[1, 1] * dy
@@ -89,15 +102,20 @@ def _scan_grain(i, pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, hi
                     dy = h[1, 0] * s0 + h[1, 1] * s1
                 cut = ri + rj + skin
                 if dx * dx + dy * dy < cut * cut:
+                    inside = nblk == 0 or (np.int64(j) * nblk) // N == bi
                     if fill:
+                        w = start + n if inside else start_st + nst
                         if j < i:
-                            out_a[start + n] = j
-                            out_b[start + n] = i
+                            out_a[w] = j
+                            out_b[w] = i
                         else:
-                            out_a[start + n] = i
-                            out_b[start + n] = j
-                    n += 1
-    return n
+                            out_a[w] = i
+                            out_b[w] = j
+                    if inside:
+                        n += 1
+                    else:
+                        nst += 1
+    return n, nst
 
 
 @njit(cache=True, error_model="numpy")
@@ -107,7 +125,7 @@ def _pairs_serial(pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, hin
     dummy = np.zeros(1, dtype=np.int32)
     for i in range(N):
         counts[i + 1] = _scan_grain(i, pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, hinv,
-                                    cell_start, cell_items, dummy, dummy, 0, False)
+                                    cell_start, cell_items, dummy, dummy, 0, False, 0, 0)[0]
     for i in range(N):
         counts[i + 1] += counts[i]
     P = counts[N]
@@ -115,18 +133,18 @@ def _pairs_serial(pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, hin
     b = np.empty(P, dtype=np.int32)
     for i in range(N):
         _scan_grain(i, pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, hinv,
-                    cell_start, cell_items, a, b, counts[i], True)
+                    cell_start, cell_items, a, b, counts[i], True, 0, 0)
     return a, b
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def _pairs_parallel(pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, hinv, cell_start, cell_items):
     N = pos.shape[0]
     counts = np.zeros(N + 1, dtype=np.int64)
     dummy = np.zeros(1, dtype=np.int32)
     for i in prange(N):
         counts[i + 1] = _scan_grain(i, pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, hinv,
-                                    cell_start, cell_items, dummy, dummy, 0, False)
+                                    cell_start, cell_items, dummy, dummy, 0, False, 0, 0)[0]
     for i in range(N):
         counts[i + 1] += counts[i]
     P = counts[N]
@@ -134,30 +152,96 @@ def _pairs_parallel(pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, h
     b = np.empty(P, dtype=np.int32)
     for i in prange(N):
         _scan_grain(i, pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, hinv,
-                    cell_start, cell_items, a, b, counts[i], True)
+                    cell_start, cell_items, a, b, counts[i], True, 0, 0)
     return a, b
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _pairs_blocks_parallel(pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, hinv, cell_start, cell_items,
+                           nblk):
+    """``_pairs_parallel`` with the pairs already in grain-block order (``block_order``): the pairs found by
+    grain i inside its block are counted apart from those straddling two blocks, and both streams are laid
+    out by prefix sums over i.  Blocks are contiguous in i, so the interior pairs of block t are one
+    contiguous range.  Returns (a, b, boff) with boff of length nblk + 2, equal to
+    ``build_pairs`` + ``block_order`` + reindexing, without the sort."""
+    N = pos.shape[0]
+    cin = np.zeros(N + 1, dtype=np.int64)
+    cst = np.zeros(N + 1, dtype=np.int64)
+    dummy = np.zeros(1, dtype=np.int32)
+    for i in prange(N):
+        n_in, n_st = _scan_grain(i, pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, hinv,
+                                 cell_start, cell_items, dummy, dummy, 0, False, nblk, 0)
+        cin[i + 1] = n_in
+        cst[i + 1] = n_st
+    for i in range(N):
+        cin[i + 1] += cin[i]
+        cst[i + 1] += cst[i]
+    P_in = cin[N]
+    P = P_in + cst[N]
+    a = np.empty(P, dtype=np.int32)
+    b = np.empty(P, dtype=np.int32)
+    for i in prange(N):
+        _scan_grain(i, pos, radius, skin, cell_of, nx, ny, cw0, cw1, periodic, h, hinv,
+                    cell_start, cell_items, a, b, cin[i], True, nblk, P_in + cst[i])
+    boff = np.empty(nblk + 2, dtype=np.int64)
+    for t in range(nblk):
+        boff[t] = cin[(t * N + nblk - 1) // nblk]     # first grain of block t: ceil(t N / nblk)
+    boff[nblk] = P_in
+    boff[nblk + 1] = P
+    return a, b, boff
+
+
+@njit(cache=True, error_model="numpy")
+def _old_by_grain(old_a, N):
+    """Old pairs grouped by their first grain a (counting sort): pairs of grain g are
+    ord_[off[g]:off[g+1]]."""
+    off = np.zeros(N + 1, dtype=np.int64)
+    for k in range(old_a.shape[0]):
+        off[old_a[k] + 1] += 1
+    for g in range(N):
+        off[g + 1] += off[g]
+    fill = off[:-1].copy()
+    ord_ = np.empty(old_a.shape[0], dtype=np.int64)
+    for k in range(old_a.shape[0]):
+        g = old_a[k]
+        ord_[fill[g]] = k
+        fill[g] += 1
+    return off, ord_
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _transfer_one(k, old_b, old_hist, off, ord_, new_a, new_b, new_hist):
+    g = new_a[k]
+    j = new_b[k]
+    nh = new_hist.shape[1]
+    for q in range(off[g], off[g + 1]):
+        src = ord_[q]
+        if old_b[src] == j:
+            for c in range(nh):
+                new_hist[k, c] = old_hist[src, c]
+            return
+    for c in range(nh):
+        new_hist[k, c] = 0.0
 
 
 @njit(cache=True, error_model="numpy")
 def transfer_history(old_a, old_b, old_hist, new_a, new_b, N, new_hist):
-    """Copy per-pair state rows of pairs present in both lists (keyed a*N+b); new pairs get zeros."""
-    P0 = old_a.shape[0]
-    keys = np.empty(P0, dtype=np.int64)
-    for k in range(P0):
-        keys[k] = np.int64(old_a[k]) * N + old_b[k]
-    order = np.argsort(keys)
-    sk = keys[order]
-    nh = new_hist.shape[1]
+    """Copy per-pair state rows of pairs present in both lists (the pair (a, b), a < b); new pairs get zeros.
+
+    Old pairs are grouped by grain a (counting sort, O(P + N)); each new pair looks among the few old pairs of
+    its grain a for its b.  Pairs are unique, so the result does not depend on the order of either list."""
+    off, ord_ = _old_by_grain(old_a, N)
     for k in range(new_a.shape[0]):
-        key = np.int64(new_a[k]) * N + new_b[k]
-        p = np.searchsorted(sk, key)
-        if p < P0 and sk[p] == key:
-            src = order[p]
-            for c in range(nh):
-                new_hist[k, c] = old_hist[src, c]
-        else:
-            for c in range(nh):
-                new_hist[k, c] = 0.0
+        _transfer_one(k, old_b, old_hist, off, ord_, new_a, new_b, new_hist)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def transfer_history_parallel(old_a, old_b, old_hist, new_a, new_b, N, new_hist):
+    """``transfer_history`` with the lookups of the new pairs in parallel (each writes only its own row: the
+    same result as the serial function, whatever the thread count)."""
+    off, ord_ = _old_by_grain(old_a, N)
+    for k in prange(new_a.shape[0]):
+        _transfer_one(k, old_b, old_hist, off, ord_, new_a, new_b, new_hist)
 
 
 @njit(cache=True, error_model="numpy")
@@ -179,14 +263,9 @@ def grain_csr(a, b, N):
     return off, ent
 
 
-def build_pairs(pos, radius, skin, h=None, parallel=False):
-    """Verlet pairs (a, b) int32 arrays for disks (pos, radius) with the given skin (m).
-
-    ``h`` (2,2): periodic cell matrix (positions must be wrapped into it); None for an open domain/box.
-    """
+def _grid(pos, radius, skin, h):
+    """Cell grid for the pair search: (cell_of, nx, ny, cw0, cw1, periodic, h, hinv, cell_start, cell_items)."""
     N = len(radius)
-    if N == 0:
-        return np.zeros(0, np.int32), np.zeros(0, np.int32)
     rmed = float(np.median(radius))
     rmax = float(radius.max())
     c = 2.0 * rmed + skin
@@ -228,9 +307,31 @@ def build_pairs(pos, radius, skin, h=None, parallel=False):
     cell_start = np.zeros(ncell + 1, dtype=np.int64)
     cell_items = np.zeros(N, dtype=np.int64)
     _bin(cell_of, ncell, cell_start, cell_items)
+    return cell_of, nx, ny, float(cw0), float(cw1), periodic, h, hinv, cell_start, cell_items
+
+
+def build_pairs(pos, radius, skin, h=None, parallel=False):
+    """Verlet pairs (a, b) int32 arrays for disks (pos, radius) with the given skin (m).
+
+    ``h`` (2,2): periodic cell matrix (positions must be wrapped into it); None for an open domain/box.
+    """
+    if len(radius) == 0:
+        return np.zeros(0, np.int32), np.zeros(0, np.int32)
+    cell_of, nx, ny, cw0, cw1, periodic, h, hinv, cell_start, cell_items = _grid(pos, radius, skin, h)
     fn = _pairs_parallel if parallel else _pairs_serial
-    return fn(pos, radius, float(skin), cell_of, nx, ny, float(cw0), float(cw1), periodic, h, hinv,
-              cell_start, cell_items)
+    return fn(pos, radius, float(skin), cell_of, nx, ny, cw0, cw1, periodic, h, hinv, cell_start, cell_items)
+
+
+def build_pairs_blocks(pos, radius, skin, nblk, h=None):
+    """Verlet pairs in grain-block order for the parallel block kernels, built in parallel: (a, b, boff),
+    identical to ``build_pairs`` followed by ``block_order`` and reindexing (a test checks it)."""
+    N = len(radius)
+    if N == 0:
+        boff = np.zeros(nblk + 2, dtype=np.int64)
+        return np.zeros(0, np.int32), np.zeros(0, np.int32), boff
+    cell_of, nx, ny, cw0, cw1, periodic, h, hinv, cell_start, cell_items = _grid(pos, radius, skin, h)
+    return _pairs_blocks_parallel(pos, radius, float(skin), cell_of, nx, ny, cw0, cw1, periodic, h, hinv,
+                                  cell_start, cell_items, int(nblk))
 
 
 def brute_force_pairs(pos, radius, skin, h=None):

@@ -124,7 +124,9 @@ class Simulation:
         self._cf = None      # parallel gather buffers, only in parallel mode with rolling or bonds
         # parallel plain frictional contacts run by grain blocks (no gather buffers)
         self._blocks = self.parallel and not self._rolling and not self._bonded
-        self._nblk = 4 * max(1, numba.get_num_threads())
+        # one grain block per thread: numba hands each thread one contiguous share of prange(nblk), so more
+        # blocks per thread would only add straddling pairs (run serially) without balancing anything
+        self._nblk = max(1, numba.get_num_threads())
         self._boff = None
         self._off = None
         self._ent = None
@@ -158,13 +160,19 @@ class Simulation:
                     f"grain {k} left the box (centre {g.pos[k].tolist()} m outside walls {self.boundary.pos.tolist()})",
                     grain=k, step=self.step_count, dt=self.dt, dt_crit=self.dt_crit,
                     hint="reduce dt/safety, wall speed, or stiffness ratio; check initial overlaps")
-        a, b = NB.build_pairs(g.pos, g.radius, self.skin, h=h, parallel=self.parallel)
         if self._blocks:
-            order, self._boff = NB.block_order(a, b, g.n, self._nblk)
-            a, b = a[order], b[order]
-        hist = np.zeros((len(a), self._nh))
+            # parallel search, pairs directly in grain-block order (no sort)
+            a, b, self._boff = NB.build_pairs_blocks(g.pos, g.radius, self.skin, self._nblk, h=h)
+        else:
+            a, b = NB.build_pairs(g.pos, g.radius, self.skin, h=h, parallel=self.parallel)
+        hist = np.empty((len(a), self._nh))
         if len(self.a):
-            NB.transfer_history(self.a, self.b, self.hist, a, b, g.n, hist)
+            if self.parallel:
+                NB.transfer_history_parallel(self.a, self.b, self.hist, a, b, g.n, hist)
+            else:
+                NB.transfer_history(self.a, self.b, self.hist, a, b, g.n, hist)
+        else:
+            hist[:] = 0.0
         self.a, self.b, self.hist = a, b, hist
         self.fn = np.zeros(len(a))
         if self.parallel and not self._blocks:

@@ -33,6 +33,32 @@ def test_verlet_pairs_equal_brute_force_box_and_sheared_cell():
     assert _pairs_set(a2, b2) == _pairs_set(a, b)
 
 
+def test_block_ordered_parallel_pairs_and_history_transfer_equal_serial():
+    # build_pairs_blocks must return exactly build_pairs + block_order (the block kernels rely on the order,
+    # and the parallel results on it being deterministic); transfer_history(_parallel) must copy the rows of
+    # the pairs present in both lists and zero the others (reference: a dict keyed by pair)
+    from grainscale.neighbours import (block_order, build_pairs_blocks, transfer_history,
+                                       transfer_history_parallel)
+    pos, rad, W, H = lattice_packing(3000, 1e-3, 0.03, seed=3, compression=0.005)
+    h = np.array([[W, 0.0], [0.0, H]])
+    for nblk in (1, 2, 3, 8):
+        a, b = build_pairs(pos, rad, 2e-4, h=h)
+        order, boff = block_order(a, b, len(rad), nblk)
+        a2, b2, boff2 = build_pairs_blocks(pos, rad, 2e-4, nblk, h=h)
+        assert np.array_equal(a[order], a2) and np.array_equal(b[order], b2) and np.array_equal(boff, boff2)
+    rng = np.random.default_rng(4)
+    keep = rng.random(len(a)) < 0.8
+    perm = rng.permutation(int(keep.sum()))
+    oa, ob = a[keep][perm], b[keep][perm]
+    oh = rng.normal(size=(len(oa), 2))
+    ref = {(int(x), int(y)): v for x, y, v in zip(oa, ob, oh)}
+    exp = np.array([ref.get((int(x), int(y)), np.zeros(2)) for x, y in zip(a2, b2)])
+    for fn in (transfer_history, transfer_history_parallel):
+        new = np.full((len(a2), 2), np.nan)
+        fn(oa, ob, oh, a2, b2, len(rad), new)
+        assert np.array_equal(new, exp)
+
+
 def _dense(n=400, periodic=True, **kw):
     pos, rad, W, H = lattice_packing(n, 1e-3, 0.03, seed=2)
     g = Grains.create(pos, rad)
