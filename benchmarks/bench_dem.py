@@ -163,7 +163,8 @@ def main(argv=None):
         t0 = time.perf_counter()
         sim = make_sim(1_000_000, parallel=False)
         tb = time.perf_counter() - t0
-        w, c, nc = time_steps(sim, 5, 1)
+        res, _ = time_steps({"serial": (sim, 0)}, 5, 1)
+        w, c, nc = res["serial"][:3]
         fig["million"] = {"build_s": tb, "ms_per_step_wall": 1e3 * w / 5, "contacts": nc,
                           "contact_steps_per_cpu_s": nc * 5 / c, "bytes_per_grain": sim.nbytes() / sim.grains.n,
                           "mib_total": sim.nbytes() / 2 ** 20}
