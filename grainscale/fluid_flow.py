@@ -108,44 +108,12 @@ def _positions(indptr, indices, conns, pos, diag):
 
 
 @numba.njit(cache=True)
-def assemble(conns, pos, diag, cond, dt, V_new, V_old, p, kf, fixed, p_fixed, source, data, rhs):
-    """Fill ``data`` (CSR values) and ``rhs`` of the increment system (module docstring)."""
-    n = V_new.shape[0]
-    data[:] = 0.0
-    for i in range(n):
-        if fixed[i]:
-            data[diag[i]] = 1.0
-            rhs[i] = p_fixed[i] - p[i]
-        else:
-            data[diag[i]] = V_new[i] / kf
-            rhs[i] = -(1.0 + p[i] / kf) * (V_new[i] - V_old[i]) + dt * source[i]
-    for t in range(conns.shape[0]):
-        i = conns[t, 0]
-        j = conns[t, 1]
-        c = dt * cond[t]
-        fi = fixed[i]
-        fj = fixed[j]
-        dp = p[i] - p[j]
-        if not fi:
-            rhs[i] -= c * dp
-            data[pos[t, 0]] += c
-        if not fj:
-            rhs[j] += c * dp
-            data[pos[t, 1]] += c
-        if not fi and not fj:
-            data[pos[t, 2]] -= c
-            data[pos[t, 3]] -= c
-        elif fi and not fj:
-            rhs[j] += c * (p_fixed[i] - p[i])
-        elif fj and not fi:
-            rhs[i] += c * (p_fixed[j] - p[j])
-
-
-@numba.njit(cache=True)
 def assemble_throats(conns, cond, dt, V_new, V_old, p, kf, fixed, p_fixed, source, dg, off, rhs):
-    """The system of ``assemble`` in throat form: diagonal ``dg`` (n), off-diagonal coupling ``off`` (Nth; the
-    matrix entry is ``-off[t]``, zero when a pore of the throat is drained) and ``rhs``.  Half the memory traffic of
-    the CSR form per matrix-vector product (the CSR values are filled from it only to factorise)."""
+    """The increment system (module docstring) in throat form: diagonal ``dg`` (n), off-diagonal coupling ``off``
+    (Nth; the matrix entry is ``-off[t]``, zero when a pore of the throat is drained) and ``rhs``; drained pores
+    are eliminated symmetrically (their row is the identity, their known increment moves to the neighbours'
+    right-hand side).  Half the memory traffic of the CSR form per matrix-vector product (the CSR values are filled
+    from it, ``fill_csr``, only to factorise)."""
     n = V_new.shape[0]
     for i in range(n):
         if fixed[i]:
