@@ -24,9 +24,11 @@ reservoir is accumulated in ``FlowSolver.drained_volume``), sealed (no flow: the
 Linear solvers (``solver=``): ``"lu-pcg"`` (default): conjugate gradients warm-started from the last increment,
 preconditioned by a SuperLU factorisation (symmetric fill-reducing ordering, below; no pivoting) of an earlier
 matrix, refactored when CG needs more than ``refactor_iters`` iterations, or when the iterations beyond the first,
-summed since the last factorisation and priced at the measured time of one iteration, exceed the measured time of
-a factorisation (the ski-rental rule: within a factor 2 of the best refactoring schedule, and the best one when the
-extra iterations grow linearly with the age of the factor).  The factors are repacked by supernodes (groups of
+summed since the last factorisation, exceed the price of a factorisation counted in iterations,
+``FlowSolver.refactor_price_iters()`` (the ski-rental rule: within a factor 2 of the best refactoring schedule, and
+the best one when the extra iterations grow linearly with the age of the factor).  The price is a count modelled
+on the size and ordering, not a timing, so that the schedule, and every result, is the same on every run and
+machine (the measured time ratio of a factorisation to one iteration is 40-165, benchmarks/results/flow.md).  The factors are repacked by supernodes (groups of
 consecutive columns with the same rows below them store those rows once), float32 values and int32 indices: the
 sweeps are memory-bound at 2e5 pores (the factor, ~50 MB, leaves the caches) and this is ~30 % less traffic than
 column CSC; CG corrects the single precision.  The system itself is kept in throat form (diagonal + one coupling
@@ -304,7 +306,7 @@ class FlowSolver:
     """Pressure solver on a fixed network topology (``n`` pores, ``conns`` (Nth,2))."""
 
     def __init__(self, n, conns, kf, mu, solver="lu-pcg", rtol=1e-6, atol=1e-3, maxiter=2000,
-                 refactor_iters=8, xy=None, ordering="auto"):
+                 refactor_iters=8, xy=None, ordering="auto", refactor_price_iters=None):
         if solver not in SOLVERS:
             raise ValueError(f"solver = {solver!r}; expected one of {SOLVERS}")
         if ordering not in ORDERINGS:
@@ -330,6 +332,7 @@ class FlowSolver:
         self.atol = float(atol)
         self.maxiter = int(maxiter)
         self.refactor_iters = int(refactor_iters)
+        self._price = None if refactor_price_iters is None else float(refactor_price_iters)
         self.indptr, self.indices, self.pos, self.diag = csr_pattern(self.n, self.conns)
         if ordering == "auto":
             ordering = "nd" if (xy is not None and self.n >= ND_MIN_PORES) else "mmd"
@@ -411,6 +414,18 @@ class FlowSolver:
         self._pre = pre
         self.t_order = time.perf_counter() - t0
 
+    def refactor_price_iters(self) -> float:
+        """The price of a factorisation in CG iterations (module docstring): the ``refactor_price_iters`` given,
+        else a model of the measured ratio of a factorisation to one iteration (run E, flow.md): 40 with the
+        nested-dissection ordering, and 40 sqrt(n / 2000) (at least 40) with MMD, whose factorisation grows
+        faster (measured 40-55 at 2e3 pores, 120-165 at 2e4, 40-52 at 2e5 with nested dissection).  Depends on
+        the size and the ordering only, so the refactoring schedule is the same on every run."""
+        if self._price is not None:
+            return self._price
+        if self.ordering == "nd":
+            return 40.0
+        return 40.0 * max(1.0, (self.n / 2000.0) ** 0.5)
+
     def _precond(self, r, out):
         if self.solver == "jacobi-pcg":
             np.divide(r, self.dg, out=out)
@@ -428,15 +443,14 @@ class FlowSolver:
             self.n_factor += 1
             self.last_iters = 1
             return
-        import time
         if self.solver != "jacobi-pcg" and self._fac is None:
             self._factor()
-        t0 = time.perf_counter()
         it = self._pcg(V)
         if self.solver != "jacobi-pcg" and it > 0:
-            t_it = (time.perf_counter() - t0) / it
-            self._excess += (it - 1) * t_it
-            if it > self.refactor_iters or self._excess > self._t_factor:
+            # ski rental, priced in iterations (deterministic: the schedule, and so every result, must not depend
+            # on the machine's timing, or a resumed or repeated run would differ in the last digits)
+            self._excess += it - 1
+            if it > self.refactor_iters or self._excess > self.refactor_price_iters():
                 self._fac = None     # degraded preconditioner: refactor at the next step
         self.last_iters = it
         self.total_iters += it

@@ -5,7 +5,7 @@ settlement and pore pressure.
 
 The case is the default ``multiscale`` scene (200 grains, 2 x 14 grains, load 2e4 Pa on 1e5 Pa compaction,
 preloaded to 1.5 x the load and unloaded, E_oed from a 10-increment dry step, 4 continuum layers with the moduli
-measured from the grain displacements, exact ``direct`` pressure solves).  Measured on it (2026-12-13, second
+measured from the grain displacements, deterministic ``lu-pcg`` pressure solves).  Measured on it (2026-12-13, second
 session): settlement error 2.5 % of the final settlement (Tv >= 0.02), pressure error 2.5 % of the load; seeds
 1 and 2: 2.7 % / 1.9 % and 1.1 % / 3.2 %.  History: 6.3 % / 10.6 % with b = 1 in c; 3.3 % / 8.9 % with b; 2.9 % /
 4.0 % with the PI servo (the step load is really applied) and the preload (the column reloads nearly elastically

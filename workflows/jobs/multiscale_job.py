@@ -32,9 +32,9 @@ time with Tv >= 0.02, slab pressures within ``tolerance`` of the load (issue 8: 
 The stages' building blocks are reused by ``cost_accuracy_job`` (job ``cost-accuracy``) and ``seafloor_job``
 (job ``layered-seafloor``).
 
-Resume is exact because the grain-scale pressure solve of the shipped scenes is ``direct``: the ``lu-pcg`` solver
-is not bit-reproducible from run to run (~1e-6 relative in the settlement), so with it a resumed run agrees only to
-that level.
+Resume is exact: every stage is deterministic, the grain-scale pressure solve included (``lu-pcg`` prices its
+refactoring in CG iterations, not in measured time, so its schedule and results are the same on every run;
+``direct`` is the 4x slower reference).
 
 Writes ``/multiscale`` (attrs: parameters and their ``*_std``, H_m, H_box_m, c_m2_s, Tc_s, s_final_m, stage wall
 times), ``/multiscale/settlement_difference``, ``/multiscale/pressure_difference``, ``/grainscale/consolidation/...``,
