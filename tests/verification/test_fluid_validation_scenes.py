@@ -45,7 +45,7 @@ def test_consolidation_column_matches_terzaghi():
     # w0 = 1e-5 m), seed 0, against Terzaghi with E_oed, b and k measured on the same packing.  Issue 4's bars:
     # settlement error <= 5 % of s_inf for Tv >= 0.02 (measured 3.4 %), deep pore pressure right after loading
     # within 2.5 % of the load (measured 2.3 % below B q: the local damping of the grains holds part of the load
-    # while the column is set in motion).  Seeds 1 and 2 measured 3.3 % / 2.2 % and 2.6 % / 2.55 %: the pressure
+    # while the column is set in motion).  Seeds 1 and 2 measured 2.6 % / 2.2 % and 3.3 % / 2.55 %: the pressure
     # bar is met by seed 0 with little margin, so this test would catch any loss of it.
     pk = J.PACKING.defaults()
     pk.update(grains=200, aspect=2.0)
