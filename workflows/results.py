@@ -133,12 +133,14 @@ class ResultsStore:
         log.debug("wrote %s (%d datasets)", self.path, len(self._data))
 
 
-def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    """A nested dict as one level with '/'-joined keys (the layout ``save_flat`` writes and checkpoints nest:
+    ``Simulation.state_dict`` keys such as ``grains/pos`` come back from a checkpoint as nested dicts)."""
     out: dict[str, Any] = {}
     for k, v in d.items():
         key = f"{prefix}/{k}" if prefix else str(k)
         if isinstance(v, dict):
-            out.update(_flatten(v, key))
+            out.update(flatten(v, key))
         else:
             out[key] = v
     return out
@@ -146,7 +148,7 @@ def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
 
 def save_flat(path: Path, state: dict) -> None:
     """Atomically save a (nested) dict of arrays/scalars/strings as HDF5."""
-    flat = _flatten(state)
+    flat = flatten(state)
     for k, v in flat.items():
         if not isinstance(v, str) and v is not None:
             _check_finite(f"checkpoint {k}", v)

@@ -23,6 +23,7 @@ import math
 import h5py
 import numpy as np
 
+from workflows.results import flatten
 from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)
@@ -160,18 +161,6 @@ def _pk_state(pk):
             "seed": pk.seed, "meta": meta}
 
 
-def _flatten_state(d, prefix=""):
-    """Simulation.state_dict keys contain '/', which the checkpoint store nests; flatten them back."""
-    out = {}
-    for k, v in d.items():
-        key = f"{prefix}/{k}" if prefix else k
-        if isinstance(v, dict):
-            out.update(_flatten_state(v, key))
-        else:
-            out[key] = v
-    return out
-
-
 def _write_packing(store, pk, prefix="/grainscale/packing"):
     store.put(f"{prefix}/pos", pk.pos, unit="m")
     store.put(f"{prefix}/radius", pk.radius, unit="m")
@@ -307,7 +296,7 @@ def run_biaxial(ctx) -> None:
         {k: [] for k in ("ea", "q", "ev", "p", "s3")}
     if seg0:
         sim.load_state_dict({k: (v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v)
-                             for k, v in _flatten_state(ck["biaxial"]["sim"]).items()})
+                             for k, v in flatten(ck["biaxial"]["sim"]).items()})
         ref = tuple(np.asarray(ck["biaxial"]["reference"], float))
         log.info("resuming the biaxial test after segment %d", seg0 - 1)
     else:
@@ -405,7 +394,7 @@ def run_oedometer(ctx) -> None:
         n0 = int(ck["oedometer"]["level"]) + 1
         cur = {k: list(np.atleast_1d(ck["oedometer"][k])) for k in cur}
         sim.load_state_dict({k: (v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v)
-                             for k, v in _flatten_state(ck["oedometer"]["sim"]).items()})
+                             for k, v in flatten(ck["oedometer"]["sim"]).items()})
         log.info("resuming the oedometer test after level %d", n0 - 1)
     for n in range(n0, len(levels)):
         s_, b_ = levels[n]

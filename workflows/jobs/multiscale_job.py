@@ -50,6 +50,7 @@ import time
 import numpy as np
 
 from workflows.jobs.fluid_job import FLUID, PACKING
+from workflows.results import flatten
 from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)
@@ -93,18 +94,8 @@ CONT = Section("continuum", [
     Key("growth", "float", 1.2, "step growth", lo=1.0, hi=2.3),
 ], doc="the continuum column (P2-P1, scikit-fem)")
 
+
 # ------------------------------------------------------------------------------------------------ helpers
-def _flat(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        key = f"{prefix}/{k}" if prefix else str(k)
-        if isinstance(v, dict):
-            out.update(_flat(v, key))
-        else:
-            out[key] = v
-    return out
-
-
 def restore_packing(state: dict, packing: dict):
     """A Simulation rebuilt from a packing's ``state_dict`` (nested or flat): the same classes and settings as
     ``fluid_job.dense_packing``, so every stage starts from an identical state whether or not the run resumed."""
@@ -115,7 +106,7 @@ def restore_packing(state: dict, packing: dict):
 
     # copies: Simulation.load_state_dict keeps contiguous arrays as they are, and the run would mutate the
     # caller's (checkpointed) packing state in place
-    st = {k: (np.array(v, copy=True) if isinstance(v, np.ndarray) else v) for k, v in _flat(state).items()}
+    st = {k: (np.array(v, copy=True) if isinstance(v, np.ndarray) else v) for k, v in flatten(state).items()}
     gd = {k[7:]: np.asarray(v) for k, v in st.items() if k.startswith("grains/")}
     wd = {k[6:]: v for k, v in st.items() if k.startswith("walls/")}
     g = Grains.from_state_dict(gd)
