@@ -321,12 +321,7 @@ class Simulation:
         ko = self._kout
         for _ in range(int(n)):
             # 1. half kick
-            if self.parallel:
-                I.kick_parallel(g.vel, g.omega, g.force, g.torque, g.mass, g.inertia, g.fixed, hdt, a, c, ko,
-                                self._nchunk)
-            else:
-                I.kick(g.vel, g.omega, g.force, g.torque, g.mass, g.inertia, g.fixed, hdt, a, c, ko)
-            self.energy["damping"] += ko[0]
+            self._half_kick(hdt, a, c, ko)
             # 2. drift
             periodic, h, hinv, L = self._cellmats()
             if self.parallel:
@@ -368,13 +363,18 @@ class Simulation:
                 self.boundary.stress = love_weber(self) + self.cell_stress_extra
                 PER.servo_cell(self.boundary, self.boundary.stress, self.model.kn, dt)
             # 7. second half kick
-            if self.parallel:
-                I.kick_parallel(g.vel, g.omega, g.force, g.torque, g.mass, g.inertia, g.fixed, hdt, a, c, ko,
-                                self._nchunk)
-            else:
-                I.kick(g.vel, g.omega, g.force, g.torque, g.mass, g.inertia, g.fixed, hdt, a, c, ko)
-            self.energy["damping"] += ko[0]
+            self._half_kick(hdt, a, c, ko)
             self._check(ko)
+
+    def _half_kick(self, hdt, a, c, ko):
+        """v += (F + damping) / m * hdt (and the spins), the damping's dissipated energy booked."""
+        g = self.grains
+        if self.parallel:
+            I.kick_parallel(g.vel, g.omega, g.force, g.torque, g.mass, g.inertia, g.fixed, hdt, a, c, ko,
+                            self._nchunk)
+        else:
+            I.kick(g.vel, g.omega, g.force, g.torque, g.mass, g.inertia, g.fixed, hdt, a, c, ko)
+        self.energy["damping"] += ko[0]
 
     def _check(self, ko):
         st = self._stats
