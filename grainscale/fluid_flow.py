@@ -28,15 +28,15 @@ summed since the last factorisation, exceed the price of a factorisation counted
 ``FlowSolver.refactor_price_iters()`` (the ski-rental rule: within a factor 2 of the best refactoring schedule, and
 the best one when the extra iterations grow linearly with the age of the factor).  The price is a count modelled
 on the size and ordering, not a timing, so that the schedule, and every result, is the same on every run and
-machine (the measured time ratio of a factorisation to one iteration is 40-165, benchmarks/results/flow.md).  The factors are repacked by supernodes (groups of
-consecutive columns with the same rows below them store those rows once), float32 values and int32 indices: the
-sweeps are memory-bound at 2e5 pores (the factor, ~50 MB, leaves the caches) and this is ~30 % less traffic than
-column CSC; CG corrects the single precision.  The system itself is kept in throat form (diagonal + one coupling
-per throat, ``assemble_throats``; half the bytes of CSR per matrix-vector product; CSR values are filled only to
-factorise) and the CG vector operations are fused in pairs (one pass each).  ``"cholmod-pcg"``: the same with CHOLMOD when
-scikit-sparse is importable (optional, needs libsuitesparse); ``"jacobi-pcg"``: diagonal preconditioner (about
-1000 iterations with water at the DEM step: the storage term is ~1e-4..1e-3 of the diagonal); ``"direct"``: a
-fresh SuperLU factorisation every step (reference).
+machine (the measured time ratio of a factorisation to one iteration is 40-165, benchmarks/results/flow.md).
+The factors are repacked by supernodes (groups of consecutive columns with the same rows below them store those
+rows once), float32 values and int32 indices: the sweeps are memory-bound at 2e5 pores (the factor, ~50 MB,
+leaves the caches) and this is ~30 % less traffic than column CSC; CG corrects the single precision.  The system
+itself is kept in throat form (diagonal + one coupling per throat, ``assemble_throats``; half the bytes of CSR per
+matrix-vector product; CSR values are filled only to factorise) and the CG vector operations are fused in pairs
+(one pass each).  ``"cholmod-pcg"``: the same with CHOLMOD when scikit-sparse is importable (optional, needs
+libsuitesparse); ``"jacobi-pcg"``: diagonal preconditioner (about 1000 iterations with water at the DEM step: the
+storage term is ~1e-4..1e-3 of the diagonal); ``"direct"``: a fresh SuperLU factorisation every step (reference).
 
 Fill-reducing ordering of the factor (``ordering=``; the ordering and the factor sweeps are in ``sparse_factor``):
 ``"mmd"`` (SuperLU's MMD(A^T+A)), ``"nd"`` (geometric nested dissection of the pore centroids ``xy``,

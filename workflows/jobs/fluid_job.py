@@ -15,8 +15,9 @@ report, Subtask 4.1, Figures 4-7).  Each builds a compacted packing (random plac
   Check: relative L2 error <= 5 %.
 * ``consolidation``: the packing is first preloaded to ``base + preload_ratio * load`` and unloaded
   (``overconsolidate``: the test then runs on the nearly elastic reloading branch); drained top, step load on the
-  top wall (load-controlled by a PI servo whose gain is set by the contact stiffness of the wall's grains), Terzaghi with ``c = (k/mu) / (b/E_oed + 1/M)`` from E_oed measured by a drained
-  load step on the same packing and k from a steady Darcy solve.  ``b = d(pore area) / d(box area)`` is measured in
+  top wall (load-controlled by a PI servo whose gain is set by the contact stiffness of the wall's grains),
+  Terzaghi with ``c = (k/mu) / (b/E_oed + 1/M)`` from E_oed measured by a drained load step on the same packing
+  and k from a steady Darcy solve.  ``b = d(pore area) / d(box area)`` is measured in
   the same dry step: the network's pore area is the void (overlap lenses added back), so a compression shrinks the
   box by more than the pore space (the lenses grow; ~11 % at kn/p = 100, upscaling.rve), while the fluid force
   (chord rule) keeps alpha = 1 on the stress side.  The fluid expelled per unit strain is therefore b, not 1.
@@ -606,6 +607,7 @@ JOBS = {
                                                       "p(x,t)/p1, network (solid) vs 1D diffusion (dashed), Fig. 6")])),
     "consolidation": ([PACKING, FLUID, CONS], ("packing", "fluid"), _run_cons,
                       _report("consolidation", [("Tv", ["settle", "analytic"], "settlement vs Terzaghi (Fig. 7)"),
-                                                ("Tv", ["p_deep", "p_analytic"], "deep pore pressure vs Terzaghi (band average)"),
+                                                ("Tv", ["p_deep", "p_analytic"],
+                                                 "deep pore pressure vs Terzaghi (band average)"),
                                                 ("settle", ["sigma_total"], "total stress vs settlement")])),
 }

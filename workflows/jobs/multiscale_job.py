@@ -9,7 +9,8 @@ Stages (each checkpointed, so ``run --resume OUT`` continues after the last fini
    (dry) load step of the same load, applied in ``oedometric_increments`` (10: the skeleton of a consolidating
    column takes the load gradually; this matches the coupled column's final settlement to 0.2 %), and the
    moduli of ``stiffness_layers`` (4) equal layers from the grain displacements of that step (``layer_moduli``:
-   the grains under the loaded wall are softer than the interior); the permeability ``k`` from a steady Darcy solve on the pore network along y;
+   the grains under the loaded wall are softer than the interior); the permeability ``k`` from a steady Darcy
+   solve on the pore network along y;
    porosity ``phi`` and ``M = Kf / phi`` (rigid grains: ``alpha = 1``).  In plane strain ``E_oed = lambda + 2G``;
    the column is laterally confined, so only ``E_oed`` enters: we take ``G = E_oed / 4``, ``K2D = lambda + G =
    3 E_oed / 4``.  Optional extra seeds (``[multiscale] spread_seeds``) give the parameters' spread (sample std)
@@ -449,7 +450,8 @@ def stage_rve(ctx):
                            "confining_pa": pk["compaction_stress_pa"]},
                   settings={"kn": pk["normal_stiffness_n_per_m"], "friction": pk["friction"],
                             "density": pk["density_kg_m3"], "amplitudes": (a, 2 * a)},
-                  tests=["K", "G", "k"], fluid={"residual_aperture": fl["residual_aperture_m"] or 1e-3 * pk["radius_m"]},
+                  tests=["K", "G", "k"],
+                  fluid={"residual_aperture": fl["residual_aperture_m"] or 1e-3 * pk["radius_m"]},
                   viscosity=fl["viscosity_pa_s"]) for sd in seeds]
     out = run_ensemble(_rve_task, tasks, scheduler=ctx.scheduler, progress=ctx.progress)
     res = {}
