@@ -52,7 +52,7 @@ def _times(steps: int):
 def run_plain(nx: int, steps: int) -> dict:
     """A plain scikit-fem Terzaghi solve (the in-process baseline)."""
     from skfem import (Basis, BilinearForm, ElementTriP1, ElementTriP2, ElementVector, FacetBasis, LinearForm,
-                       MeshTri, asm, condense)
+                       MeshTri, asm)
     from skfem.helpers import div, dot, grad
     from skfem.models.elasticity import linear_elasticity
 

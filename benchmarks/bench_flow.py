@@ -106,6 +106,20 @@ def run(box, pos, rad, steps, refresh, solver, dt=1e-7, drained=True, seed=1, wa
             wall[k - warm] = np.diff(tw)
             cpu[k - warm] = np.diff(tc)
             iters.append(fs.last_iters)
+    # the factor's fill and the cost of one application of it (the only stage whose cost per pore is expected to
+    # grow with n: nnz(L) / n ~ log n for a planar graph), outside the timed steps
+    fill = sweep_ns = None
+    fac = getattr(fs, "_fac", None)
+    if hasattr(fac, "solve_dot"):
+        r = rng.normal(size=n)
+        z = np.zeros(n)
+        ts = []
+        for _ in range(7):
+            t0 = time.process_time()
+            fac.solve_dot(r, z)
+            ts.append(time.process_time() - t0)
+        fill = fac.nnz / n
+        sweep_ns = float(np.median(ts)) / fac.nnz * 1e9
     us = 1e6 / n
     out = dict(grains=len(rad), pores=n, solver=solver, refresh=refresh, steps=steps,
                spatial_sort=bool(spatial_sort), ordering=fs.ordering if solver != "direct" else "mmd",
@@ -113,42 +127,55 @@ def run(box, pos, rad, steps, refresh, solver, dt=1e-7, drained=True, seed=1, wa
                cpu_mean=float(cpu.sum(1).mean() * us), cpu_median=float(np.median(cpu.sum(1)) * us),
                parts_cpu_mean={s: float(cpu[:, i].mean() * us) for i, s in enumerate(stages)},
                iters=float(np.mean(iters)), factorisations=fs.n_factor, first_factor_s=t_first_factor,
-               order_s=fs.t_order, build_s=t_net)
+               order_s=fs.t_order, build_s=t_net, factor_nnz_per_pore=fill, sweep_ns_per_nnz=sweep_ns)
     out["us_per_pore_step"] = out["cpu_mean"]
     out["ms_per_step"] = out["cpu_mean"] * n * 1e-3
     return out
 
 
-def coupled(n=1000, steps=300, repeats=3, fluid_kw=None, seed=0, throat_shear=True):
+def coupled(n=1000, steps=300, repeats=5, fluid_kw=None, seed=0, throat_shear=True):
     """ms per coupled DEM + fluid step against the dry DEM step on the same compacted packing (same process,
-    same dt).  ``throat_shear=False`` with ``fluid_kw["damping_reference"] = "rest"``: the model before the
-    throat shear and the relative damping (the baseline of their cost).  Returns dict."""
+    same dt: the DEM's own, or the smaller step that ``add_fluid`` sets when the fluid coupling needs it, for both
+    runs).  ``throat_shear=False`` with ``fluid_kw["damping_reference"] = "rest"``: the model before the throat
+    shear and the relative damping (the baseline of their cost).  Returns dict."""
     from workflows.jobs.fluid_job import FLUID, add_fluid, dense_packing
 
     sim = dense_packing(grains=n, seed=seed)
     state = sim.state_dict()
-    dt = sim.dt
+    damping = sim.damping
+    dt_dem = sim.dt
 
     def timed():
-        best = []
+        # CPU time (the machine is shared), median and minimum of the repeats (ms per step)
+        ts = []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             sim.step(steps)
-            best.append((time.perf_counter() - t0) / steps * 1e3)
-        return float(np.median(best))
+            ts.append((time.process_time() - t0) / steps * 1e3)
+        return float(np.median(ts)), float(np.min(ts))
 
-    sim.step(20)
-    dry = timed()
-    sim.load_state_dict(state)
     fd = FLUID.defaults()
     fd.update(fluid_kw or {})
     fl = add_fluid(sim, fd, boundary={"y_max": "drained"}, throat_shear=throat_shear)
-    sim.dt = dt                      # same step as the dry run (cost per step is what is compared)
+    dt = sim.dt                      # <= dt_dem: the fluid coupling's stable step when it is smaller
     sim.step(20)
-    wet = timed()
-    return dict(grains=n, pores=fl.net.n_pores, dry_ms=dry, coupled_ms=wet, fluid_ms=wet - dry,
-                fluid_us_per_pore_step=(wet - dry) * 1e3 / fl.net.n_pores, iters=fl.solver.last_iters,
-                rebuilds=fl.n_rebuilds, yade_ms="2.3-3.1")
+    it0, nf0 = fl.solver.total_iters, fl.solver.n_factor
+    wet, wet_min = timed()
+    pores, rebuilds = fl.net.n_pores, fl.n_rebuilds
+    iters = (fl.solver.total_iters - it0) / (steps * repeats)
+    factorisations = fl.solver.n_factor - nf0
+    # the dry run: same packing, same step, no fluid
+    sim.effects.remove(fl)
+    sim.load_state_dict(state)
+    sim.damping = damping
+    sim.dt = dt
+    sim._forces_valid = False
+    sim.step(20)
+    dry, dry_min = timed()
+    return dict(grains=n, pores=pores, dry_ms=dry, coupled_ms=wet, coupled_min_ms=wet_min, dry_min_ms=dry_min,
+                fluid_ms=wet - dry, fluid_us_per_pore_step=(wet - dry) * 1e3 / pores, iters_per_step=iters,
+                factorisations=factorisations, steps=steps * repeats, rebuilds=rebuilds, dt_s=dt, dt_dem_s=dt_dem,
+                yade_ms="2.3-3.1")
 
 
 def accuracy(grains=200, t_end_tc=1.0, seed=0):
@@ -179,6 +206,10 @@ def accuracy(grains=200, t_end_tc=1.0, seed=0):
         print(f"accuracy {name:>22s}: settlement error {out['err']:.4f} of s_inf, deep p error "
               f"{rows[-1]['deep_p_err']:.4f}, p curve {out['p_curve_err']:.4f}, wall {wall:.1f} s", flush=True)
     return rows
+
+
+def _fmt(v, spec):
+    return "-" if v is None else format(v, spec)
 
 
 def main(argv=None):
@@ -261,20 +292,24 @@ def main(argv=None):
             c["model"] = model
             cpl.append(c)
             print(f"coupled {c['grains']} grains / {c['pores']} pores, {model} model, conductances every {ce}: "
-                  f"{c['coupled_ms']:.3f} ms per coupled step (dry DEM {c['dry_ms']:.3f} ms; fluid part "
-                  f"{c['fluid_ms']:.3f} ms = {c['fluid_us_per_pore_step']:.3f} us/pore-step); Yade 2.3-3.1 ms",
+                  f"{c['coupled_ms']:.3f} ms per coupled step, CPU median (min {c['coupled_min_ms']:.3f}; "
+                  f"{c['iters_per_step']:.2f} CG iterations per step, {c['factorisations']} factorisations in "
+                  f"{c['steps']} steps; dry DEM {c['dry_ms']:.3f} ms; fluid part "
+                  f"{c['fluid_ms']:.3f} ms = {c['fluid_us_per_pore_step']:.3f} us/pore-step; dt {c['dt_s']:.3g} s, "
+                  f"DEM's own {c['dt_dem_s']:.3g} s); Yade 2.3-3.1 ms",
                   flush=True)
     print()
     print("| grains | pores | solver | variant | conductances every | CPU us/pore-step (mean) | CPU median | "
           "wall mean | wall median | geometry | conductance | solve | forces | CG iters | factorisations | "
-          "first factor s | load |")
-    print("|" + "---|" * 17)
+          "first factor s | factor nnz / pore | sweep ns / nnz | load |")
+    print("|" + "---|" * 19)
     for r in rows:
         pp = r["parts_cpu_mean"]
         print(f"| {r['grains']} | {r['pores']} | {r['solver']} | {r['variant']} | {r['refresh']} | "
               f"{r['cpu_mean']:.3f} | {r['cpu_median']:.3f} | {r['wall_mean']:.3f} | {r['wall_median']:.3f} | "
               f"{pp['geometry']:.3f} | {pp['conductance']:.3f} | {pp['solve']:.3f} | {pp['forces']:.3f} | "
               f"{r['iters']:.2f} | {r['factorisations']} | {r['first_factor_s']:.2f} | "
+              f"{_fmt(r['factor_nnz_per_pore'], '.1f')} | {_fmt(r['sweep_ns_per_nnz'], '.2f')} | "
               f"{r['load'][0]:.1f}-{r['load'][1]:.1f} |")
     bars = {}
     new_rows = [r for r in rows if r["solver"] == "lu-pcg" and r["variant"] == "new"]
@@ -287,6 +322,14 @@ def main(argv=None):
         bars[f"refresh_{refresh}"] = dict(largest_grains=big["grains"], cpu_us=big["cpu_mean"], bar_us=bar,
                                           met=big["cpu_mean"] <= bar, linear_ratio_max_over_min=max(vals) / min(vals),
                                           linear_met=max(vals) / min(vals) <= 1.2)
+        # where the non-linearity sits: each stage's cost per pore-step, largest size over smallest, and the two
+        # factors of the solve's growth (fill per pore, time per nonzero of a factor application)
+        lo = rr[0]
+        bars[f"refresh_{refresh}"]["stage_ratio_largest_over_smallest"] = {
+            k: big["parts_cpu_mean"][k] / lo["parts_cpu_mean"][k] for k in ("geometry", "solve", "forces")}
+        if big["factor_nnz_per_pore"] and lo["factor_nnz_per_pore"]:
+            bars[f"refresh_{refresh}"]["fill_ratio"] = big["factor_nnz_per_pore"] / lo["factor_nnz_per_pore"]
+            bars[f"refresh_{refresh}"]["sweep_ns_per_nnz_ratio"] = big["sweep_ns_per_nnz"] / lo["sweep_ns_per_nnz"]
         base = [b for b in rows if b["variant"] == "baseline" and b["refresh"] == refresh]
         for b in base:
             nr = next(r for r in rr if r["grains"] == b["grains"])
@@ -296,10 +339,12 @@ def main(argv=None):
         print(f"bar {k}: {v}")
     if cpl:
         print()
-        print("| coupled step | grains | pores | conductances every | coupled ms | dry DEM ms | fluid ms | Yade ms |")
-        print("|---|---|---|---|---|---|---|---|")
+        print("| coupled step | grains | pores | conductances every | coupled ms (CPU median) | min | CG iters / step | "
+              "factorisations | dry DEM ms | fluid ms | Yade ms |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
         for c in cpl:
             print(f"| {c['model']} | {c['grains']} | {c['pores']} | {c['conductance_every']} | {c['coupled_ms']:.3f} | "
+                  f"{c['coupled_min_ms']:.3f} | {c['iters_per_step']:.2f} | {c['factorisations']} / {c['steps']} | "
                   f"{c['dry_ms']:.3f} | {c['fluid_ms']:.3f} | 2.3-3.1 |")
     print(json.dumps({"bench": "flow", "rows": rows, "coupled": cpl, "bars": bars}))
 

@@ -304,7 +304,14 @@ class FluidEffect:
         ``safety * min_i 2 sqrt(m_i / k_i(dt))``, iterated because drainage within a step softens k.  With
         water in a tight packing (residual aperture 1e-3 r) this is ~100x below the contact step: the grain-scale
         undrained stiffness Kf |chord|^2 / V dwarfs kn.  (Drainage over ``pressure_every`` steps is not credited:
-        the forces lag the volume changes in between.)"""
+        the forces lag the volume changes in between.  No step makes a held pressure stable by itself: for a grain
+        on the fluid's spring k (omega^2 = k / m) with the pressure held over n >= 2 velocity-Verlet steps, one
+        block of n steps amplifies by ~1 + n (n - 1) (omega dt)^2 / 4 > 1 (spectral radius of the block's update,
+        computed for n = 2-16), so the coupling gains energy every block and runs only where the local damping
+        and the drainage remove more.  Measured on the 200-grain consolidation column: every 4 and 8 steps run
+        (deep-pressure error 0.2 % and 1.2 % of the load), every 12 runs with a 22 % error, every 16 goes
+        unstable; updating each pore between solves with its own volume change (neighbours held) changes none
+        of that, because the unstable modes span the column: water diffuses over ~18 pores in one step.)"""
         from .fluid_forces import fluid_stiffness
         sim = sim or self.sim
         g = sim.grains

@@ -22,20 +22,20 @@ reservoir is accumulated in ``FlowSolver.drained_volume``), sealed (no flow: the
 (imposed source ``s``).
 
 Linear solvers (``solver=``): ``"lu-pcg"`` (default): conjugate gradients warm-started from the last increment,
-preconditioned by a SuperLU factorisation (symmetric fill-reducing ordering, below; no pivoting) of an earlier
-matrix, refactored when CG needs more than ``refactor_iters`` iterations, or when the iterations beyond the first,
-summed since the last factorisation, exceed the price of a factorisation counted in iterations,
-``FlowSolver.refactor_price_iters()`` (the ski-rental rule: within a factor 2 of the best refactoring schedule, and
-the best one when the extra iterations grow linearly with the age of the factor).  The price is a count modelled
-on the size and ordering, not a timing, so that the schedule, and every result, is the same on every run and
-machine (the measured time ratio of a factorisation to one iteration is 40-165, benchmarks/results/flow.md).
-The factors are repacked by supernodes (groups of consecutive columns with the same rows below them store those
-rows once), float32 values and int32 indices: the sweeps are memory-bound at 2e5 pores (the factor, ~50 MB,
-leaves the caches) and this is ~30 % less traffic than column CSC; CG corrects the single precision.  The system
-itself is kept in throat form (diagonal + one coupling per throat, ``assemble_throats``; half the bytes of CSR per
-matrix-vector product; CSR values are filled only to factorise) and the CG vector operations are fused in pairs
-(one pass each).  ``"cholmod-pcg"``: the same with CHOLMOD when scikit-sparse is importable (optional, needs
-libsuitesparse); ``"jacobi-pcg"``: diagonal preconditioner (about 1000 iterations with water at the DEM step: the
+preconditioned by a SuperLU factorisation (symmetric fill-reducing ordering, below; no pivoting) of an earlier matrix,
+refactored when CG needs more than ``refactor_iters`` iterations, or when the iterations beyond those of the first solve
+with the factor, summed since the last factorisation, exceed the price of a factorisation counted in iterations,
+``FlowSolver.refactor_price_iters()`` (the ski-rental rule: within a factor 2 of the best refactoring schedule, and the
+best one when the extra iterations grow linearly with the age of the factor). The price is a count modelled on the size
+and ordering, not a timing, so that the schedule, and every result, is the same on every run and machine (the measured
+time ratio of a factorisation to one iteration is 40-165, benchmarks/results/flow.md). The factors are repacked by
+supernodes (groups of consecutive columns with the same rows below them store those rows once), float32 values and int32
+indices: ~30 % fewer bytes than column CSC (at 2e5 pores the factor, ~60 MB, leaves the 2 MB L2 and a sweep costs
+1.8-2.0 ns per nonzero instead of 1.3 at 2e3); CG corrects the single precision. The system itself is kept in throat
+form (diagonal + one coupling per throat; half the bytes of CSR per matrix-vector product; CSR values are filled only to
+factorise), assembled together with the residuals of both warm starts in one pass, and the CG vector operations are
+fused in pairs (``throat_system``). ``"cholmod-pcg"``: the same with CHOLMOD when scikit-sparse is importable (optional,
+needs libsuitesparse); ``"jacobi-pcg"``: diagonal preconditioner (about 1000 iterations with water at the DEM step: the
 storage term is ~1e-4..1e-3 of the diagonal); ``"direct"``: a fresh SuperLU factorisation every step (reference).
 
 Fill-reducing ordering of the factor (``ordering=``; the ordering and the factor sweeps are in ``sparse_factor``):
@@ -57,10 +57,12 @@ import scipy.sparse.linalg as spla
 
 from .errors import InstabilityError
 from .sparse_factor import ND_LEAF, ND_MIN_PORES, LUSolve, nested_dissection
+from .throat_system import (absmax, assemble_start, assemble_throats, axpy2_check, dot, extrapolate, fill_csr,
+                            finish_step, matvec_dot, residual, xpby)
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FlowSolver", "SOLVERS", "ORDERINGS", "csr_pattern", "nested_dissection"]
+__all__ = ["FlowSolver", "SOLVERS", "ORDERINGS", "csr_pattern", "nested_dissection", "assemble_throats"]
 
 SOLVERS = ("lu-pcg", "cholmod-pcg", "jacobi-pcg", "direct")
 ORDERINGS = ("auto", "mmd", "nd")
@@ -109,198 +111,6 @@ def _positions(indptr, indices, conns, pos, diag):
         pos[t, 3] = _find(indptr, indices, j, i)
 
 
-@numba.njit(cache=True)
-def assemble_throats(conns, cond, dt, V_new, V_old, p, kf, fixed, p_fixed, source, dg, off, rhs):
-    """The increment system (module docstring) in throat form: diagonal ``dg`` (n), off-diagonal coupling ``off``
-    (Nth; the matrix entry is ``-off[t]``, zero when a pore of the throat is drained) and ``rhs``; drained pores
-    are eliminated symmetrically (their row is the identity, their known increment moves to the neighbours'
-    right-hand side).  Half the memory traffic of the CSR form per matrix-vector product (the CSR values are filled
-    from it, ``fill_csr``, only to factorise)."""
-    n = V_new.shape[0]
-    for i in range(n):
-        if fixed[i]:
-            dg[i] = 1.0
-            rhs[i] = p_fixed[i] - p[i]
-        else:
-            dg[i] = V_new[i] / kf
-            rhs[i] = -(1.0 + p[i] / kf) * (V_new[i] - V_old[i]) + dt * source[i]
-    for t in range(conns.shape[0]):
-        i = conns[t, 0]
-        j = conns[t, 1]
-        c = dt * cond[t]
-        fi = fixed[i]
-        fj = fixed[j]
-        dp = p[i] - p[j]
-        off[t] = 0.0
-        if not fi:
-            rhs[i] -= c * dp
-            dg[i] += c
-        if not fj:
-            rhs[j] += c * dp
-            dg[j] += c
-        if not fi and not fj:
-            off[t] = c
-        elif fi and not fj:
-            rhs[j] += c * (p_fixed[i] - p[i])
-        elif fj and not fi:
-            rhs[i] += c * (p_fixed[j] - p[j])
-
-
-@numba.njit(cache=True)
-def fill_csr(pos, diag, dg, off, data):
-    """CSR values of the system from its throat form (``assemble_throats``)."""
-    data[:] = 0.0
-    for i in range(diag.shape[0]):
-        data[diag[i]] = dg[i]
-    for t in range(off.shape[0]):
-        data[pos[t, 2]] -= off[t]
-        data[pos[t, 3]] -= off[t]
-
-
-@numba.njit(cache=True)
-def _residual_t(conns, off, dg, rhs, x, r, V, kf):
-    """r = rhs - A x (throat form); returns max_i |r_i| Kf / V_i (Pa)."""
-    n = rhs.shape[0]
-    for i in range(n):
-        r[i] = rhs[i] - dg[i] * x[i]
-    for t in range(conns.shape[0]):
-        i = conns[t, 0]
-        j = conns[t, 1]
-        o = off[t]
-        r[i] += o * x[j]
-        r[j] += o * x[i]
-    worst = 0.0
-    for i in range(n):
-        e = abs(r[i]) * kf / V[i]
-        if e > worst:
-            worst = e
-    return worst
-
-
-@numba.njit(cache=True)
-def _matvec_dot_t(conns, off, dg, x, y):
-    """y = A x (throat form); returns x.y."""
-    n = x.shape[0]
-    for i in range(n):
-        y[i] = dg[i] * x[i]
-    for t in range(conns.shape[0]):
-        i = conns[t, 0]
-        j = conns[t, 1]
-        o = off[t]
-        y[i] -= o * x[j]
-        y[j] -= o * x[i]
-    d = 0.0
-    for i in range(n):
-        d += x[i] * y[i]
-    return d
-
-
-@numba.njit(cache=True)
-def csr_matvec(indptr, indices, data, x, y):
-    for r in range(y.shape[0]):
-        s = 0.0
-        for k in range(indptr[r], indptr[r + 1]):
-            s += data[k] * x[indices[k]]
-        y[r] = s
-
-
-@numba.njit(cache=True)
-def update_contents(conns, cond, dt, p_new, fixed, source, m, drained):
-    """m_i -= dt sum_j C_ij (p_i - p_j) (+ dt s_i) for free pores; the net flow into fixed pores is returned
-    in ``drained`` (per pore), positive when fluid leaves the sample into the reservoir."""
-    for i in range(m.shape[0]):
-        drained[i] = 0.0
-        if not fixed[i]:
-            m[i] += dt * source[i]
-    for t in range(conns.shape[0]):
-        i = conns[t, 0]
-        j = conns[t, 1]
-        f = dt * cond[t] * (p_new[i] - p_new[j])
-        if fixed[i]:
-            drained[i] -= f
-        else:
-            m[i] -= f
-        if fixed[j]:
-            drained[j] += f
-        else:
-            m[j] += f
-
-
-@numba.njit(cache=True)
-def _finish_step(conns, cond, dt, delta, p, fixed, p_fixed, source, m, V_new, kf, drained, pn):
-    """After the solve, in place: ``pn = p + delta``; contents updated with the throat fluxes of ``pn``
-    (``update_contents``); drained pores reset to ``p_fixed`` with content ``V (1 + p_fixed / Kf)``, what they
-    do not keep going to ``drained``; ``p = Kf (m / V - 1)`` on free pores.  Returns (total drained volume,
-    total imposed inflow over free pores, ok); ok is False (and nothing is changed) if ``pn`` is not finite."""
-    n = p.shape[0]
-    for i in range(n):
-        v = p[i] + delta[i]
-        if not np.isfinite(v):
-            return 0.0, 0.0, False
-        pn[i] = v
-    update_contents(conns, cond, dt, pn, fixed, source, m, drained)
-    dsum = 0.0
-    ssum = 0.0
-    for i in range(n):
-        if fixed[i]:
-            m_new = V_new[i] * (1.0 + p_fixed[i] / kf)
-            # fluid to the reservoir: what flowed into the drained pore minus what it keeps
-            drained[i] -= m_new - m[i]
-            m[i] = m_new
-            p[i] = p_fixed[i]
-            dsum += drained[i]
-        else:
-            ssum += source[i]
-            p[i] = kf * (m[i] / V_new[i] - 1.0)
-    return dsum, dt * ssum, True
-
-
-@numba.njit(cache=True)
-def _axpy2_check(x, r, pp, q, a, V, kf):
-    """x += a pp; r -= a q; returns max_i |r_i| Kf / V_i."""
-    worst = 0.0
-    for i in range(x.shape[0]):
-        x[i] += a * pp[i]
-        ri = r[i] - a * q[i]
-        r[i] = ri
-        e = abs(ri) * kf / V[i]
-        if e > worst:
-            worst = e
-    return worst
-
-
-@numba.njit(cache=True)
-def _absmax(a):
-    s = 0.0
-    for i in range(a.shape[0]):
-        v = abs(a[i])
-        if v > s:
-            s = v
-    return s
-
-
-@numba.njit(cache=True)
-def _extrapolate(x, prev, xe):
-    """xe = 2 x - prev."""
-    for i in range(x.shape[0]):
-        xe[i] = 2.0 * x[i] - prev[i]
-
-
-@numba.njit(cache=True)
-def _dot(a, b):
-    """Serial dot product (numpy's BLAS dot spins threads on a busy machine: 1000x slower here)."""
-    s = 0.0
-    for i in range(a.shape[0]):
-        s += a[i] * b[i]
-    return s
-
-
-@numba.njit(cache=True)
-def _xpby(pp, z, beta):
-    """pp = z + beta pp."""
-    for i in range(pp.shape[0]):
-        pp[i] = z[i] + beta * pp[i]
-
 
 class FlowSolver:
     """Pressure solver on a fixed network topology (``n`` pores, ``conns`` (Nth,2))."""
@@ -325,7 +135,9 @@ class FlowSolver:
                 solver = "lu-pcg"
         self.solver = solver
         self.n = int(n)
-        self.conns = np.ascontiguousarray(conns, dtype=np.int64)
+        # int32: fewer bytes per pass over the throats, which leave the caches at 2e5 pores (matrix-vector
+        # product 8.3 -> 7.0 ns per pore there, cold caches; benchmarks/results/flow.md, run G)
+        self.conns = np.ascontiguousarray(conns, dtype=np.int32).reshape(-1, 2)
         self.kf = float(kf)
         self.mu = float(mu)
         self.rtol = float(rtol)
@@ -351,6 +163,7 @@ class FlowSolver:
         self.source_volume = 0.0       # cumulative imposed inflow
         self._fac = None
         self._excess = 0.0
+        self._it_fresh = None
         self._t_factor = 0.0
         self._fixed_sig = None
         self.n_factor = 0
@@ -396,6 +209,7 @@ class FlowSolver:
             self._fac = LUSolve(lu)
         self.n_factor += 1
         self._t_factor = time.perf_counter() - t0
+        self._it_fresh = None      # set by the first solve with this factor
 
     def _setup_nd(self):
         """Nested-dissection permutation of the pore graph and the map from CSR data to the permuted matrix
@@ -434,8 +248,10 @@ class FlowSolver:
         else:
             out[:] = self._fac(r)
 
-    def solve(self, V):
-        """Solve the assembled system for the increment (warm start: the last increment)."""
+    def solve(self, V, start=None):
+        """Solve the assembled system for the increment (warm start: the last increment, or its extrapolation).
+        ``start``: the warm starts' residual norms when the caller computed them with the system
+        (``assemble_start``, as ``step`` does)."""
         if self.solver == "direct":
             lu = spla.splu(self.matrix().tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                            options=dict(SymmetricMode=True))
@@ -445,11 +261,16 @@ class FlowSolver:
             return
         if self.solver != "jacobi-pcg" and self._fac is None:
             self._factor()
-        it = self._pcg(V)
+        it = self._pcg(V, start)
         if self.solver != "jacobi-pcg" and it > 0:
             # ski rental, priced in iterations (deterministic: the schedule, and so every result, must not depend
             # on the machine's timing, or a resumed or repeated run would differ in the last digits)
-            self._excess += it - 1
+            # the extra iterations are those beyond what the fresh factor needed on its first solve (at this
+            # tolerance and single-precision factor that is often 2, not 1: counting from 1 would refactor a
+            # factor that has not aged at all)
+            if self._it_fresh is None:
+                self._it_fresh = it
+            self._excess += max(it - self._it_fresh, 0)
             if it > self.refactor_iters or self._excess > self.refactor_price_iters():
                 self._fac = None     # degraded preconditioner: refactor at the next step
         self.last_iters = it
@@ -460,22 +281,26 @@ class FlowSolver:
         if isinstance(self._fac, LUSolve):
             return self._fac.solve_dot(r, out)
         self._precond(r, out)
-        return _dot(r, out)
+        return dot(r, out)
 
-    def _pcg(self, V):
+    def _pcg(self, V, start=None):
         # fused kernels: one pass over the vectors per operation pair (matvec + residual check, matvec + dot,
         # update + residual check, preconditioner + dot)
         A = (self.conns, self.off, self.dg)
         x = self.delta
         r, z, q, pp = self._r, self._z, self._q, self._pp
         tol = max(self.atol, self.rtol * self._pscale)
-        res = _residual_t(*A, self.rhs, x, r, V, self.kf)
         # warm start: the last increment, or its linear extrapolation 2 d1 - d2 when that fits better
-        # (smooth transients); one extra matvec
+        # (smooth transients); residuals into r and z (and xe), here or by assemble_start with the system
+        if start is None:
+            res = residual(*A, self.rhs, x, r, V, self.kf)
+            if self._have_prev:
+                extrapolate(x, self._prev, self._xe)
+                rese = residual(*A, self.rhs, self._xe, z, V, self.kf)
+        else:
+            res, rese = start
         if self._have_prev:
             xe = self._xe
-            _extrapolate(x, self._prev, xe)
-            rese = _residual_t(*A, self.rhs, xe, z, V, self.kf)
             if rese < res:
                 # rotate buffers: prev <- x, x <- xe, r <- z (no copies)
                 self._prev, self.delta, self._xe = x, xe, self._prev
@@ -492,15 +317,15 @@ class FlowSolver:
         rz = self._precond_dot(r, z)
         pp[:] = z
         for it in range(1, self.maxiter + 1):
-            pq = _matvec_dot_t(*A, pp, q)
+            pq = matvec_dot(*A, pp, q)
             if not pq > 0:
                 raise InstabilityError("pressure solve: matrix not positive definite (p.Ap <= 0)", iteration=it,
                                        pAp=float(pq))
             a = rz / pq
-            if _axpy2_check(x, r, pp, q, a, V, self.kf) <= tol:
+            if axpy2_check(x, r, pp, q, a, V, self.kf) <= tol:
                 return it
             rz_new = self._precond_dot(r, z)
-            _xpby(pp, z, rz_new / rz)
+            xpby(pp, z, rz_new / rz)
             rz = rz_new
         raise InstabilityError("pressure solve did not converge", iterations=self.maxiter,
                                solver=self.solver, tol_pa=tol)
@@ -512,12 +337,19 @@ class FlowSolver:
         if sig != self._fixed_sig:
             self._fac = None
             self._fixed_sig = sig
-        assemble_throats(self.conns, cond, dt, V_new, V_old, p, self.kf, fixed, p_fixed, source, self.dg,
-                         self.off, self.rhs)
         self._csr_stale = True
-        self._pscale = _absmax(p)
-        self.solve(V_new)
-        dsum, ssum, ok = _finish_step(self.conns, cond, dt, self.delta, p, fixed, p_fixed, source, m, V_new,
+        if self.solver == "direct":
+            assemble_throats(self.conns, cond, dt, V_new, V_old, p, self.kf, fixed, p_fixed, source, self.dg,
+                             self.off, self.rhs)
+            self._pscale = absmax(p)
+            self.solve(V_new)
+        else:
+            # the system and the warm starts' residuals in one pass over the throats
+            self._pscale, res, rese = assemble_start(
+                self.conns, cond, dt, V_new, V_old, p, self.kf, fixed, p_fixed, source, self.dg, self.off,
+                self.rhs, self.delta, self._prev, self._xe, self._r, self._z, self._have_prev)
+            self.solve(V_new, (res, rese))
+        dsum, ssum, ok = finish_step(self.conns, cond, dt, self.delta, p, fixed, p_fixed, source, m, V_new,
                                       self.kf, self.drained, self._pn)
         if not ok:
             raise InstabilityError("pore pressure became non-finite", dt=dt, max_abs_delta=float(

@@ -7,10 +7,12 @@
   for a good global minimum-degree ordering, but at 2e5 pores it is computed ~10x faster, which is what makes
   refactoring affordable when the conductances change every step (benchmarks/results/flow.md).
 * ``LUSolve``: x = A^{-1} r with the L and U factors of a SuperLU object in numba column sweeps, repacked by
-  supernodes (groups of consecutive columns with the same rows below them store those rows once) in float32
-  values and int32 indices: at 2e5 pores the sweeps are memory-bound (the factor, ~50 MB, leaves the caches) and
-  this moves ~30 % fewer bytes than column CSC; the preconditioned CG of ``FlowSolver`` corrects the single
-  precision.
+  supernodes (groups of consecutive columns with the same rows below them store those rows once) in float32 values and
+  int32 indices: ~30 % fewer bytes than column CSC; the preconditioned CG of ``FlowSolver`` corrects the single
+  precision. A solve costs ~1.3 ns per nonzero of L + U at 2e3 pores (in cache) and ~1.8-2.0 ns at 2e5 (the factor,
+  ~60 MB, streams from L3; the indexed accesses, not the bandwidth, set the pace: 2.5-5 GB/s of the 16-25 GB/s a plain
+  stream gets here), and the nonzeros per pore grow like log n (18 for L + U at 2e3 pores, 44 at 2e5), so its cost per
+  pore is ~3x higher at 2e5 pores than at 2e3 (benchmarks/results/flow.md, run G).
 """
 from __future__ import annotations
 
@@ -305,8 +307,8 @@ class LUSolve:
         Lt = _csc_transpose(n, L.indptr, L.indices, L.data)
         Ls = _csc_transpose(n, *Lt)
         Ut = _csc_transpose(n, U.indptr, U.indices, U.data)
-        # supernodes store one row list per group of columns and float32 values: ~30 % less memory traffic than
-        # column CSC for the (memory-bound) sweeps at 2e5 pores; CG corrects the preconditioner's single precision
+        # supernodes store one row list per group of columns and float32 values: ~30 % fewer bytes than column
+        # CSC for the sweeps (the factor leaves the caches at 2e5 pores); CG corrects the single precision
         self.L, _ = _pack_lower(*Ls)
         self.U, d = _pack_lower(*Ut)
         if not (np.all(np.isfinite(d)) and np.all(d != 0.0)):

@@ -250,3 +250,65 @@ def test_supernodal_sweeps_match_superlu_solve():
         ref = spla.spsolve(fs.matrix().tocsc(), b)
         assert np.abs(x - ref).max() <= 1e-3 * np.abs(ref).max(), order
         assert d == pytest.approx(float(b @ x), rel=1e-12)
+
+
+@pytest.mark.parametrize("extrapolate", [False, True])
+def test_fused_assembly_matches_the_backward_euler_system(extrapolate):
+    """``assemble_start`` (the system and the warm starts' residuals in one pass over the throats, as
+    ``FlowSolver.step`` uses) against the backward-Euler system written out with scipy (fluid_flow docstring):
+    free rows ``(V/Kf + dt sum_j C_ij) d_i - dt sum_{j free} C_ij d_j = -(1 + p_i/Kf)(V_i - V_old_i) + dt s_i
+    - dt sum_j C_ij (p_i - p_j) + dt sum_{j drained} C_ij (p_fixed_j - p_j)``, drained rows ``d_i = p_fixed_i -
+    p_i``; residuals ``rhs - A x`` at x and at 2x - prev.  Expected: equal to 1e-12 of each array's scale (only
+    the order of the floating-point sums differs); drained pores on two walls, sources and a random pressure
+    field make every branch count."""
+    import scipy.sparse as sp
+
+    from grainscale import throat_system as tsys
+
+    box, pos, rad, net, geo, fs = _setup(n=150, seed=3)
+    n = net.n_pores
+    rng = np.random.default_rng(5)
+    fixed = np.zeros(n, dtype=np.bool_)
+    fixed[net.wall_pores(3)] = True
+    fixed[net.wall_pores(0)] = True
+    p = rng.normal(size=n) * 1e3
+    p_fixed = rng.normal(size=n) * 1e2
+    src = rng.normal(size=n) * 1e-9
+    V = geo.area
+    V_old = V * (1 + 1e-4 * rng.normal(size=n))
+    x = rng.normal(size=n)
+    prev = rng.normal(size=n)
+    dt = 1e-6
+    # reference: the system assembled from the equations with scipy
+    i, j = fs.conns[:, 0].astype(int), fs.conns[:, 1].astype(int)
+    c = dt * geo.cond
+    L = sp.coo_matrix((np.r_[c, c, -c, -c], (np.r_[i, j, i, j], np.r_[i, j, j, i])), shape=(n, n)).tocsr()
+    free = ~fixed
+    A_full = sp.diags(V / KF) + L
+    b = -(1 + p / KF) * (V - V_old) + dt * src - L @ p
+    dfix = np.where(fixed, p_fixed - p, 0.0)
+    b = b - L[:, fixed] @ dfix[fixed]           # the known increments of drained pores moved to the right
+    A = sp.diags(free * 1.0) @ A_full @ sp.diags(free * 1.0) + sp.diags(fixed * 1.0)
+    b = np.where(fixed, dfix, b)
+    dg, off, rhs = np.zeros(n), np.zeros(len(fs.conns)), np.zeros(n)
+    xe, r, z = np.zeros(n), np.zeros(n), np.zeros(n)
+    pmax, res, rese = tsys.assemble_start(fs.conns, geo.cond, dt, V, V_old, p, KF, fixed, p_fixed, src, dg, off,
+                                          rhs, x, prev, xe, r, z, extrapolate)
+    A_t = sp.diags(dg) - sp.coo_matrix((np.r_[off, off], (np.r_[i, j], np.r_[j, i])), shape=(n, n))
+    assert abs(A_t - A).max() <= 1e-12 * abs(A).max()
+    assert np.abs(rhs - b).max() <= 1e-12 * np.abs(b).max()
+    r_ref = b - A @ x
+    assert np.abs(r - r_ref).max() <= 1e-12 * np.abs(r_ref).max()
+    assert pmax == np.abs(p).max()
+    assert res == pytest.approx(np.abs(r_ref * KF / V).max(), rel=1e-10)
+    if extrapolate:
+        z_ref = b - A @ (2 * x - prev)
+        assert np.array_equal(xe, 2 * x - prev)
+        assert np.abs(z - z_ref).max() <= 1e-12 * np.abs(z_ref).max()
+        assert rese == pytest.approx(np.abs(z_ref * KF / V).max(), rel=1e-10)
+    else:
+        assert rese == np.inf
+    # assemble_throats (the direct solver's path) is the same system
+    dg2, off2, rhs2 = np.zeros(n), np.zeros(len(fs.conns)), np.zeros(n)
+    tsys.assemble_throats(fs.conns, geo.cond, dt, V, V_old, p, KF, fixed, p_fixed, src, dg2, off2, rhs2)
+    assert np.array_equal(dg2, dg) and np.array_equal(off2, off) and np.array_equal(rhs2, rhs)
