@@ -61,7 +61,8 @@ FLUID = Section("fluid", [
     Key("viscosity_pa_s", "float", 1e-3, "fluid viscosity", unit="Pa s", lo=0.0, lo_open=True),
     Key("residual_aperture_m", "float", 0.0, "residual aperture w0 (0 = 1e-3 mean radius)", unit="m", lo=0.0),
     Key("solver", "str", "lu-pcg", "linear solver", choices=("lu-pcg", "cholmod-pcg", "jacobi-pcg", "direct")),
-    Key("pressure_every", "int", 1, "pressure solve every n mechanical steps", lo=1),
+    Key("pressure_every", "int", 1, "pressure solve every n mechanical steps (held in between; a held pressure "
+        "gains energy every interval: 4-8 run, 16 went unstable on the consolidation column)", lo=1),
     Key("conductance_every", "int", 1, "conductances refreshed every m pressure solves", lo=1),
     Key("rebuild_tol", "float", 0.05, "regular-Delaunay violation that triggers a rebuild", lo=0.0),
     Key("solver_rtol", "float", 1e-6, "pressure solve tolerance, relative to max |p|", lo=0.0, lo_open=True,
