@@ -308,10 +308,13 @@ class FluidEffect:
         on the fluid's spring k (omega^2 = k / m) with the pressure held over n >= 2 velocity-Verlet steps, one
         block of n steps amplifies by ~1 + n (n - 1) (omega dt)^2 / 4 > 1 (spectral radius of the block's update,
         computed for n = 2-16), so the coupling gains energy every block and runs only where the local damping
-        and the drainage remove more.  Measured on the 200-grain consolidation column: every 4 and 8 steps run
-        (deep-pressure error 0.2 % and 1.2 % of the load), every 12 runs with a 22 % error, every 16 goes
-        unstable; updating each pore between solves with its own volume change (neighbours held) changes none
-        of that, because the unstable modes span the column: water diffuses over ~18 pores in one step.)"""
+        and the drainage remove more.  ``interval_omega_t`` measures how far: max omega T over the grains, with k
+        for a solve over the interval T = n dt.  On the 200-grain consolidation column it is 0.67 / 0.95 / 1.16 /
+        1.34 for n = 4 / 8 / 12 / 16, and n = 4 and 8 run (deep-pressure error 0.2 % and 1.2 % of the load), 12
+        runs with 22 %, 16 goes unstable; ``add_fluid`` warns above 1.  Tried and not kept: each pore updated
+        between solves with its own volume change (no change: the unstable modes span the column, water
+        diffuses over ~18 pores in one step), and the pressure extrapolated linearly from the last two solves
+        (0.06 % / 0.17 % at n = 4 / 8, but unstable from 12).)"""
         from .fluid_forces import fluid_stiffness
         sim = sim or self.sim
         g = sim.grains
@@ -329,6 +332,24 @@ class FluidEffect:
                 return dt_new
             dt = dt_new
         return dt
+
+    def interval_omega_t(self, sim=None) -> float:
+        """max_i omega_i T of the fluid coupling over one pressure interval T = pressure_every * dt, with the
+        stiffness of a solve over T (``fluid_forces.fluid_stiffness``, drainage over T credited): the number that
+        sets whether a pressure held over the interval runs (``stable_dt``; measured: <= 0.95 ran, 1.16 lost
+        accuracy, 1.34 went unstable)."""
+        from .fluid_forces import fluid_stiffness
+        sim = sim or self.sim
+        g = sim.grains
+        T = sim.dt * self.pressure_every
+        k = np.zeros(g.n)
+        geo, net = self.geo, self.net
+        fluid_stiffness(net.tris, net.tshift, geo.vpos, geo.vrad, net.vgrain, geo.h, geo.area, net.th_tri, geo.cond,
+                        self.kf, T, k)
+        ok = k > 0
+        if not ok.any():
+            return 0.0
+        return float(np.sqrt(k[ok] / g.mass[ok]).max() * T)
 
     def total_fluid(self) -> float:
         """Total fluid content sum m_i (m^2 per m at the reference pressure)."""

@@ -149,3 +149,33 @@ def test_update_interval_knobs_conserve_and_track_the_reference(kw, tol):
         assert abs(_conserved(fl) - M0) <= 1e-12 * M0
         res[name] = fl.mean_pressure()
     assert abs(res["knob"] - res["ref"]) <= tol * 1e5
+
+
+def test_pressure_interval_number_and_its_warning(caplog):
+    """``interval_omega_t``: max omega T of the fluid coupling over one pressure interval T = n dt, with the
+    stiffness of a solve over T, k(T) = sum |c|^2 / (V/Kf + T sum C).  Per grain, k(16 dt) / k(4 dt) lies between
+    1/4 (drainage dominates the denominator) and 1 (storage does), so omega T grows by a factor between 2 and 4
+    from n = 4 to n = 16: exact bounds, no tolerance.  ``add_fluid`` warns when it exceeds 1 (the measured
+    boundary of a held pressure, stable_dt) and stays silent for n = 1 and for a small interval."""
+    import logging
+
+    from workflows.jobs.fluid_job import FLUID, PRESSURE_INTERVAL_LIMIT, add_fluid, dense_packing
+
+    sim = dense_packing(grains=150, seed=0)
+    state = sim.state_dict()
+    values = {}
+    for n in (1, 4, 16, 64):
+        sim.effects = []
+        sim.load_state_dict(state)
+        fd = FLUID.defaults()
+        fd.update(residual_aperture_m=1e-5, pressure_every=n)
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="workflows.jobs.fluid_job"):
+            fl = add_fluid(sim, fd, boundary={"y_max": "drained"})
+        values[n] = fl.interval_omega_t(sim)
+        warned = any("omega T" in r.getMessage() for r in caplog.records)
+        assert warned == (n > 1 and values[n] > PRESSURE_INTERVAL_LIMIT), (n, values[n])
+    # the step add_fluid sets resolves the every-step coupling: omega dt <= 2 x the default safety 0.3
+    assert values[1] <= 0.6 + 1e-12
+    assert 2.0 - 1e-9 <= values[16] / values[4] <= 4.0 + 1e-9
+    assert values[64] > PRESSURE_INTERVAL_LIMIT        # so the warning above was exercised

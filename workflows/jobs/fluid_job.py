@@ -165,6 +165,9 @@ def overconsolidate(sim, base_pa: float, peak_pa: float, steps: int = 3000):
     return fix_walls_and_rest(sim)
 
 
+PRESSURE_INTERVAL_LIMIT = 1.0   # omega T above which a held pressure was measured to lose accuracy (stable_dt)
+
+
 def add_fluid(sim, fluid: dict, **kw):
     """Attach a FluidEffect to an existing Simulation (calls setup), set a stable step and the reference of its
     local damping (``fluid["damping_reference"]``, default "neighbours": a creeping, consolidating skeleton is not
@@ -187,6 +190,13 @@ def add_fluid(sim, fluid: dict, **kw):
     if dts < sim.dt:
         log.info("fluid: DEM step reduced from %.3g s to %.3g s (fluid-coupling stiffness)", sim.dt, dts)
         sim.dt = dts
+    if fl.pressure_every > 1:
+        wt = fl.interval_omega_t(sim)
+        if wt > PRESSURE_INTERVAL_LIMIT:
+            log.warning("fluid.pressure_every = %d: the fluid coupling over one interval has omega T = %.2f "
+                        "(> %.1f: the held pressure gains energy faster than the damping takes it; measured on "
+                        "the consolidation column: 1.16 lost accuracy, 1.34 went unstable); use a smaller "
+                        "pressure_every", fl.pressure_every, wt, PRESSURE_INTERVAL_LIMIT)
     return fl
 
 
