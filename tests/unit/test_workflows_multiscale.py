@@ -193,7 +193,7 @@ def test_layered_seafloor_on_shipped_mesh_reaches_series_steady_state(tmp_path):
 def test_users_packing_file_is_compacted_to_the_scene_stress(tmp_path):
     # [multiscale] packing_file: the user's grains (radii kept exactly) compacted by servo walls to
     # compaction_stress_pa.  grainscale.packing.compact stops within 1 % (its tol) of the target; the relaxation at
-    # fixed walls that follows (as in fluid_job.dense_packing) then loses a few % by rearrangement (observed: 5 %
+    # fixed walls that follows (as in fluid_setup.dense_packing) then loses a few % by rearrangement (observed: 5 %
     # on the sparse top/bottom walls of this 80-grain box), so each wall is held to 10 %, the mean to 5 %.
     from grainscale.io import save_packing
     from grainscale.packing import Packing

@@ -39,7 +39,7 @@ import time
 
 import numpy as np
 
-from workflows.jobs.fluid_job import FLUID, PACKING, add_fluid, dense_packing, network_permeability, relax_to_rest
+from workflows.jobs.fluid_setup import FLUID, PACKING, add_fluid, dense_packing, network_permeability, relax_to_rest
 from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)

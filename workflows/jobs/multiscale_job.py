@@ -3,7 +3,7 @@ cross-checked against the grain-scale consolidation of the same column (issue 8)
 
 Stages (each checkpointed, so ``run --resume OUT`` continues after the last finished one):
 
-1. ``packing``: a seeded, compacted packing in a walled box (``fluid_job.dense_packing``).
+1. ``packing``: a seeded, compacted packing in a walled box (``fluid_setup.dense_packing``).
 2. ``parameters``: measured on that packing the way the grain-scale consolidation scene measures them
    (``fluid_job.run_consolidation``): the oedometric (constrained) modulus ``E_oed = q / (dH/H)`` from a drained
    (dry) load step of the same load, applied in ``oedometric_increments`` (10: the skeleton of a consolidating
@@ -17,7 +17,7 @@ Stages (each checkpointed, so ``run --resume OUT`` continues after the last fini
    through ``workflows.ensemble.run_ensemble`` (local pool, or Dask with ``--scheduler``); the continuum runs on
    the packing's own values (the same packing as the grain-scale column).
 3. ``grainscale``: the same packing with the pore fluid, the top pores drained, the load stepped on the top wall
-   (load-controlled servo, ``fluid_job._load_top``); settlement of the top wall, the wall's load every step, and
+   (load-controlled servo, ``fluid_setup.load_top``); settlement of the top wall, the wall's load every step, and
    area-weighted pore pressure in horizontal slabs at the profile times (the drained boundary pores left out).
 4. ``continuum``: a P2-P1 column of the box height ``H_box`` (laterally confined, the load the grain column's
    wall applied on a drained top, ``[multiscale] continuum_load = "wall"``, or the ideal step ``"step"``), its
@@ -25,7 +25,7 @@ Stages (each checkpointed, so ``run --resume OUT`` continues after the last fini
    The grain column's drained boundary is the centroid layer of the top pores, at height ``H`` (< ``H_box``), so
    the continuum column has two layers: the bulk ``[0, H]`` and a drained cap ``[H, H_box]`` (same stiffness,
    ``cap_permeability_factor`` times more permeable).  c = (k/mu) / (b/E_oed + 1/M), Tv = c t / H^2, with b the
-   pore area lost per unit volumetric strain in the same dry step (``fluid_job.drained_oedometric_modulus``: < 1,
+   pore area lost per unit volumetric strain in the same dry step (``fluid_setup.drained_oedometric_modulus``: < 1,
    the contact lenses grow; the continuum gets alpha = 1, k/b and b M, the same c, B and s_final).
 
 The cross-check (``workflows.crosscheck``): settlement within ``tolerance`` of the final settlement at every
@@ -51,7 +51,7 @@ import time
 
 import numpy as np
 
-from workflows.jobs.fluid_job import FLUID, PACKING
+from workflows.jobs.fluid_setup import FLUID, PACKING
 from workflows.results import flatten
 from workflows.schema import Key, Section
 
@@ -73,7 +73,7 @@ MULTI = Section("multiscale", [
     Key("oedometric_increments", "int", 10, "increments of the dry load step that measures E_oed (the skeleton "
         "takes the load gradually in a consolidation)", lo=1, hi=1000),
     Key("preload_ratio", "float", 1.5, "preload of the packing above its compaction stress before the tests, in "
-        "units of load_pa (0 = none; fluid_job.overconsolidate: the tests then run on the reloading branch)",
+        "units of load_pa (0 = none; fluid_setup.overconsolidate: the tests then run on the reloading branch)",
         lo=0.0, hi=100.0),
     Key("tv_min", "float", 0.02, "settlement compared for Tv >= this", lo=0.0),
     Key("continuum_load", "str", "wall", "the continuum's top load: 'wall' (the load history the grain column's "
@@ -103,7 +103,7 @@ CONT = Section("continuum", [
 # ------------------------------------------------------------------------------------------------ helpers
 def restore_packing(state: dict, packing: dict):
     """A Simulation rebuilt from a packing's ``state_dict`` (nested or flat): the same classes and settings as
-    ``fluid_job.dense_packing``, so every stage starts from an identical state whether or not the run resumed."""
+    ``fluid_setup.dense_packing``, so every stage starts from an identical state whether or not the run resumed."""
     from grainscale.contacts import ContactModel
     from grainscale.integrate import LocalDamping
     from grainscale.simulation import Simulation
@@ -124,17 +124,17 @@ def restore_packing(state: dict, packing: dict):
 
 
 def make_packing(packing: dict, seed: int, preload_pa: float = 0.0) -> dict:
-    from workflows.jobs.fluid_job import dense_packing
+    from workflows.jobs.fluid_setup import dense_packing
 
     return preload(dense_packing(**packing, seed=seed).state_dict(), packing, preload_pa)
 
 
 def preload(pstate: dict, packing: dict, preload_pa: float) -> dict:
     """The packing ``pstate`` preloaded by ``preload_pa`` above its compaction stress on the top wall and unloaded
-    (``fluid_job.overconsolidate``); unchanged if ``preload_pa <= 0``."""
+    (``fluid_setup.overconsolidate``); unchanged if ``preload_pa <= 0``."""
     if preload_pa <= 0:
         return pstate
-    from workflows.jobs.fluid_job import overconsolidate
+    from workflows.jobs.fluid_setup import overconsolidate
 
     sim = restore_packing(pstate, packing)
     base = packing["compaction_stress_pa"]
@@ -148,7 +148,7 @@ def measure_parameters(pstate: dict, packing: dict, fluid: dict, load_pa: float,
     centroid layer), H_box and the fluid-coupled DEM step, on the packing ``pstate`` (as
     ``fluid_job.run_consolidation``); with ``layers > 1`` also the moduli ``E_layer{i}_pa`` of that many equal
     layers of the box (``layer_moduli``)."""
-    from workflows.jobs.fluid_job import add_fluid, drained_oedometric_modulus, network_permeability
+    from workflows.jobs.fluid_setup import add_fluid, drained_oedometric_modulus, network_permeability
 
     sim = restore_packing(pstate, packing)
     base = packing["compaction_stress_pa"]
@@ -253,7 +253,7 @@ def continuum_column(par: dict, load_pa: float, cfg: dict, ny=None, growth=None,
     ``s_final`` is the step load's."""
     from continuum import BiotMaterial, BiotProblem, Displacement, Drained, Traction, meshes
     from continuum.timestepping import solve
-    from workflows.jobs.fluid_job import load_history as _load_fn
+    from workflows.jobs.consolidation_reference import load_history as _load_fn
 
     H, Hb = par["H_m"], par["H_box_m"]
     n_l = int(par.get("stiffness_layers", 1))
@@ -305,7 +305,7 @@ def slab_edges(par: dict, slabs: int) -> np.ndarray:
 def grain_column(pstate: dict, packing: dict, fluid: dict, load_pa: float, par: dict, sch: dict, slabs: int,
                  tick=None) -> dict:
     """The grain-scale consolidation: settlement every ``every`` steps, slab pressures at the profile steps."""
-    from workflows.jobs.fluid_job import _load_top, add_fluid
+    from workflows.jobs.fluid_setup import add_fluid, load_top
 
     sim = restore_packing(pstate, packing)
     wl = sim.boundary
@@ -346,7 +346,7 @@ def grain_column(pstate: dict, packing: dict, fluid: dict, load_pa: float, par: 
         if tick is not None and s % tick_every == 0:
             tick()
 
-    _load_top(sim, base + load_pa, cb, n, every=1)
+    load_top(sim, base + load_pa, cb, n, every=1)
     if not np.all(np.isfinite(rec["settle"])):
         from grainscale.errors import InstabilityError
 
@@ -418,14 +418,14 @@ def stage_packing(ctx):
 
 def packing_from_file(path, packing: dict) -> dict:
     """A user's packing (grainscale.io HDF5) in a walled box around its ``box``, compacted like
-    ``fluid_job.dense_packing`` (servo walls to the compaction stress, relaxed, at rest)."""
+    ``fluid_setup.dense_packing`` (servo walls to the compaction stress, relaxed, at rest)."""
     from grainscale.contacts import ContactModel
     from grainscale.integrate import LocalDamping
     from grainscale.io import load_packing
     from grainscale.packing import compact
     from grainscale.simulation import Simulation
     from grainscale.state import Grains, Walls
-    from workflows.jobs.fluid_job import fix_walls_and_rest
+    from workflows.jobs.fluid_setup import fix_walls_and_rest
 
     if not path.exists():
         raise ValueError(f"[multiscale] packing_file = {str(path)!r}: no such file; expected an HDF5 packing "

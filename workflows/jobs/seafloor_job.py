@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from workflows.jobs.fluid_job import FLUID, PACKING
+from workflows.jobs.fluid_setup import FLUID, PACKING
 from workflows.jobs.multiscale_job import (MULTI, _preload_pa, _scene_file_path, _stage, _xdmf, make_packing,
                                            measure_parameters)
 from workflows.schema import Key, Section
