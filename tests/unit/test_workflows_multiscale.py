@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import workflows.api as api
+import workflows.jobs.multiscale_columns as mc
 import workflows.jobs.multiscale_job as mj
 import workflows.jobs.seafloor_job as sj
 from workflows.crosscheck import pressure_error, settlement_error
@@ -206,7 +207,7 @@ def test_users_packing_file_is_compacted_to_the_scene_stress(tmp_path):
     packing = {"normal_stiffness_n_per_m": 1e7, "friction": 0.3, "density_kg_m3": 2650.0,
                "compaction_stress_pa": 1e5}
     st = mj.packing_from_file(f, packing)
-    sim = mj.restore_packing(st, packing)
+    sim = mc.restore_packing(st, packing)
     np.testing.assert_array_equal(sim.grains.radius, rad)
     sim.step(10)
     st_w = sim.boundary.stress()
@@ -226,10 +227,10 @@ def test_spread_seeds_same_on_dask_as_local():
                "normal_stiffness_n_per_m": 1e7, "friction": 0.3, "density_kg_m3": 2650.0}
     fluid = {"bulk_modulus_pa": 2.2e9, "viscosity_pa_s": 1e-3, "residual_aperture_m": 1e-5, "solver": "direct"}
     tasks = [dict(packing=packing, fluid=fluid, load_pa=2e4, seed=s) for s in (5, 6)]
-    local = run_ensemble(mj._spread_sample, tasks, workers=1)
+    local = run_ensemble(mc._spread_sample, tasks, workers=1)
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cl, \
             Client(cl) as client:
-        remote = run_ensemble(mj._spread_sample, tasks, scheduler=client)
+        remote = run_ensemble(mc._spread_sample, tasks, scheduler=client)
     assert local == remote
     assert local[0]["E_oed_pa"] != local[1]["E_oed_pa"]      # two seeds, two packings
 
@@ -244,8 +245,8 @@ def test_layer_moduli_recover_a_piecewise_linear_column():
     strain = np.array([1e-3, 2e-3, 4e-3])
     u_e = -np.concatenate([[0.0], np.cumsum(strain * np.diff(edges))])
     uy = np.interp(y, edges, u_e)
-    E = mj.layer_moduli(y, uy, 0.01, -u_e[-1], 2e4, 3, 1e-4)
+    E = mc.layer_moduli(y, uy, 0.01, -u_e[-1], 2e4, 3, 1e-4)
     assert np.allclose(E, 2e4 / strain, rtol=1e-9)
     # too many layers for the grains: a clear error naming the scene key
     with pytest.raises(ValueError, match="stiffness_layers"):
-        mj.layer_moduli(y[:5], uy[:5], 0.01, -u_e[-1], 2e4, 50, 1e-6)
+        mc.layer_moduli(y[:5], uy[:5], 0.01, -u_e[-1], 2e4, 50, 1e-6)

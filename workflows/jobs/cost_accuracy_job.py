@@ -35,9 +35,9 @@ import time
 import numpy as np
 
 from workflows.jobs.fluid_setup import FLUID, PACKING
-from workflows.jobs.multiscale_job import (CONT, MULTI, _preload_pa, _slab_pressures, _stage, compare,
-                                           continuum_column, continuum_times, derived, grain_column, make_packing,
-                                           measure_parameters, schedule, stage_packing, stage_parameters, wall_load)
+from workflows.jobs.multiscale_columns import (_slab_pressures, compare, continuum_column, continuum_times, derived,
+                                               grain_column, make_packing, measure_parameters, schedule)
+from workflows.jobs.multiscale_job import CONT, MULTI, _preload_pa, _stage, stage_packing, stage_parameters, wall_load
 from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)

@@ -15,8 +15,8 @@ import math
 import numpy as np
 
 from workflows.jobs.fluid_setup import FLUID, PACKING
-from workflows.jobs.multiscale_job import (MULTI, _preload_pa, _scene_file_path, _stage, _xdmf, make_packing,
-                                           measure_parameters)
+from workflows.jobs.multiscale_columns import make_packing, measure_parameters
+from workflows.jobs.multiscale_job import MULTI, _preload_pa, _scene_file_path, _stage, _xdmf
 from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)
