@@ -91,6 +91,14 @@ class ReportBuilder:
         return path
 
 
+def report_checks(h5: h5py.File, rep: ReportBuilder) -> None:
+    """Every ``/checks/<name>`` of a results file into the report (``rep.check``: value, tolerance, pass, detail)."""
+    if "checks" in h5:
+        for name, grp in h5["checks"].items():
+            a = grp.attrs
+            rep.check(name, float(a["value"]), float(a["tolerance"]), bool(a["passed"]), str(a.get("detail", "")))
+
+
 def _checks_table(h5: h5py.File, rep: ReportBuilder) -> None:
     if "checks" not in h5:
         return

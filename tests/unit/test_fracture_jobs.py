@@ -17,7 +17,7 @@ def test_fracture_tension_scene(tmp_path):
         # same packing: same grains, bonds only in the tension version
         assert t.attrs["bonds_initial"] > 50 and u.attrs["bonds_initial"] == 0
         assert t["wall_stress"].shape == (3, 4) and t["broken"].shape == (3,)
-        # uniform pressure: slope alpha = 1 within 2 % and no bond broken (checks; see fracture_job docstring)
+        # uniform pressure: slope alpha = 1 within 2 % and no bond broken (checks; see fracture_tension_job docstring)
         for name in ("fracture_tension_uniform_slope", "fracture_no_tension_uniform_slope",
                      "fracture_uniform_no_breakage"):
             assert bool(f["checks"][name].attrs["passed"]), name
@@ -81,7 +81,7 @@ def test_hard_case_high_capillary_pressure_soft_contacts(monkeypatch, spatial_so
     import grainscale.pore_network as pn
     import grainscale.two_phase as tp
     from workflows.jobs.fluid_job import PACKING
-    from workflows.jobs.fracture_job import GAS, run_gas_invasion
+    from workflows.jobs.gas_invasion_job import GAS, run_gas_invasion
 
     if spatial_sort:
         orig = pn.build_network

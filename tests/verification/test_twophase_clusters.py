@@ -297,7 +297,7 @@ def test_splitting_clusters_stable_with_moving_grains():
     # water conserved (1e-12 of the start: rounding), gas conserved with the injection booked (sum_c A_c = A_start
     # + p_ref Q t, 1e-12 relative: rounding of ~1e3 updates), every cluster on its ideal-gas law (1e-12).
     from workflows.jobs.fluid_job import PACKING
-    from workflows.jobs.fracture_job import _grain_sim_under_stress
+    from workflows.jobs.gas_invasion_job import _grain_sim_under_stress
 
     pk = dict(PACKING.defaults(), grains=150, radius_m=1e-5, compaction_stress_pa=1e4, normal_stiffness_n_per_m=1e7)
     sim = _grain_sim_under_stress(pk, 1e4, seed=2)

@@ -117,7 +117,7 @@ def test_water_volume_conserved_moving_grains():
     # drained top.  Expected: water in water pores + drained + displaced by invasion (+ rebuild bookkeeping) =
     # initial water to rounding (1e-12 of it: sums of ~1e3 terms of that size), while grains really move
     # (apertures change by more than 1 %) and pores are invaded.
-    from workflows.jobs.fracture_job import _grain_sim_under_stress
+    from workflows.jobs.gas_invasion_job import _grain_sim_under_stress
     from workflows.jobs.fluid_job import PACKING
 
     pk = dict(PACKING.defaults(), grains=150, radius_m=1e-5, compaction_stress_pa=1e4,

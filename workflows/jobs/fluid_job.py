@@ -45,6 +45,7 @@ from workflows.jobs.consolidation_reference import (diffusion_1d, load_history, 
 from workflows.jobs.fluid_setup import (FLUID, PACKING, PRESSURE_INTERVAL_LIMIT, add_fluid, dense_packing,
                                         drained_oedometric_modulus, fix_walls_and_rest, load_top,
                                         network_permeability, overconsolidate, relax_to_rest)
+from workflows.report import report_checks
 from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)
@@ -378,10 +379,7 @@ def _report(name, plots):
             ax.set_title(title)
             ax.legend(fontsize=8)
             rep.figure(fig, f"{name}_{yks[0]}", title)
-        if "checks" in h5:
-            for cn, cg in h5["checks"].items():
-                rep.check(cn, float(cg.attrs["value"]), float(cg.attrs["tolerance"]), bool(cg.attrs["passed"]),
-                          str(cg.attrs.get("detail", "")))
+        report_checks(h5, rep)
     return report
 
 

@@ -1,4 +1,4 @@
-"""Building blocks of the grain-scale fluid jobs (``fluid_job``, ``multiscale_job``, ``fracture_job``,
+"""Building blocks of the grain-scale fluid jobs (``fluid_job``, ``multiscale_job``, the fracture jobs,
 ``seafloor_job``): the scene sections of the packing and the fluid, a compacted packing in a walled box, a
 preloaded (overconsolidated) state, the fluid attached with a stable step, the network's Darcy permeability,
 the drained oedometric modulus of a dry load step, and the load-controlled top wall (a PI servo).
