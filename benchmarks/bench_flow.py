@@ -49,7 +49,13 @@ def packing(n, seed=0, phi=0.5):
 def run(box, pos, rad, steps, refresh, solver, dt=1e-7, drained=True, seed=1, warm=5, spatial_sort=True,
         ordering="auto"):
     """One timed run: ``steps`` pore-steps after ``warm`` untimed ones.  Per step, wall (perf_counter) and CPU
-    (process_time) time of each stage; returns means (refactorisations included, amortised) and medians."""
+    (process_time) time of each stage; returns means (refactorisations included, amortised) and medians.  With
+    conductances refreshed every ``refresh`` > 1 steps the timed window starts at a refresh (``warm`` raised to
+    ``refresh``), so that it holds whole refresh periods, each with the refactorisation its refresh causes (a
+    window that ended a few steps after a refresh would count the stale factor's extra iterations but not the
+    factorisation that replaces it)."""
+    if refresh > 1:
+        warm = max(warm, refresh)
     t0 = time.perf_counter()
     net = build_network(pos, rad, walls=box, spatial_sort=spatial_sort)
     t_net = time.perf_counter() - t0
@@ -91,7 +97,7 @@ def run(box, pos, rad, steps, refresh, solver, dt=1e-7, drained=True, seed=1, wa
             geo.update_conductances(MU)
         tw.append(time.perf_counter())
         tc.append(time.process_time())
-        fs.step(dt, p, m, V_old, geo.area, geo.cond, fixed, pf, src)
+        fs.step(dt, p, m, V_old, geo.area, geo.cond, fixed, pf, src, horizon=refresh - k % refresh)
         V_old[:] = geo.area
         tw.append(time.perf_counter())
         tc.append(time.process_time())

@@ -242,7 +242,7 @@ class FluidEffect:
         self._apply_boundary_values(sim.time)
         dtf = dt * self.pressure_every
         self.solver.step(dtf, self.p, self.m, self.V_old, geo.area, geo.cond, self.fixed, self.p_fixed,
-                         self.source)
+                         self.source, horizon=self.conductance_every - self._since_cond)
         self.V_old[:] = geo.area
         self.drained_volume = self._drained_base + self.solver.drained_volume
         self.source_volume = self._source_base + self.solver.source_volume

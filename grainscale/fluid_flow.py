@@ -26,17 +26,20 @@ preconditioned by a SuperLU factorisation (symmetric fill-reducing ordering, bel
 refactored when CG needs more than ``refactor_iters`` iterations, or when the iterations beyond those of the first solve
 with the factor, summed since the last factorisation, exceed the price of a factorisation counted in iterations,
 ``FlowSolver.refactor_price_iters()`` (the ski-rental rule: within a factor 2 of the best refactoring schedule, and the
-best one when the extra iterations grow linearly with the age of the factor). The price is a count modelled on the size
-and ordering, not a timing, so that the schedule, and every result, is the same on every run and machine (the measured
-time ratio of a factorisation to one iteration is 40-165, benchmarks/results/flow.md). The factors are repacked by
-supernodes (groups of consecutive columns with the same rows below them store those rows once), float32 values and int32
-indices: ~30 % fewer bytes than column CSC (at 2e5 pores the factor, ~60 MB, leaves the 2 MB L2 and a sweep costs
-1.8-2.0 ns per nonzero instead of 1.3 at 2e3); CG corrects the single precision. The system itself is kept in throat
-form (diagonal + one coupling per throat; half the bytes of CSR per matrix-vector product; CSR values are filled only to
-factorise), assembled together with the residuals of both warm starts in one pass, and the CG vector operations are
-fused in pairs (``throat_system``). ``"cholmod-pcg"``: the same with CHOLMOD when scikit-sparse is importable (optional,
-needs libsuitesparse); ``"jacobi-pcg"``: diagonal preconditioner (about 1000 iterations with water at the DEM step: the
-storage term is ~1e-4..1e-3 of the diagonal); ``"direct"``: a fresh SuperLU factorisation every step (reference).
+best one when the extra iterations grow linearly with the age of the factor), or when the extra iterations of one solve
+times the solves left on the same conductances exceed it (``step(..., horizon=)``; ``FluidEffect`` passes what is left
+of ``conductance_every``, so a refresh of conductances frozen for 100 steps gets a new factor at once). The price is a
+count modelled on the size and ordering, not a timing, so that the schedule, and every result, is the same on every run
+and machine (the measured time ratio of a factorisation to one iteration is 40-165, benchmarks/results/flow.md). The
+factors are repacked by supernodes (groups of consecutive columns with the same rows below them store those rows once),
+float32 values and int32 indices: ~30 % fewer bytes than column CSC (at 2e5 pores the factor, ~60 MB, leaves the 2 MB L2
+and a sweep costs 1.8-2.0 ns per nonzero instead of 1.3 at 2e3); CG corrects the single precision. The system itself is
+kept in throat form (diagonal + one coupling per throat; half the bytes of CSR per matrix-vector product; CSR values are
+filled only to factorise), assembled together with the residuals of both warm starts in one pass, and the CG vector
+operations are fused in pairs (``throat_system``). ``"cholmod-pcg"``: the same with CHOLMOD when scikit-sparse is
+importable (optional, needs libsuitesparse); ``"jacobi-pcg"``: diagonal preconditioner (about 1000 iterations with water
+at the DEM step: the storage term is ~1e-4..1e-3 of the diagonal); ``"direct"``: a fresh SuperLU factorisation every
+step (reference).
 
 Fill-reducing ordering of the factor (``ordering=``; the ordering and the factor sweeps are in ``sparse_factor``):
 ``"mmd"`` (SuperLU's MMD(A^T+A)), ``"nd"`` (geometric nested dissection of the pore centroids ``xy``,
@@ -164,6 +167,7 @@ class FlowSolver:
         self._fac = None
         self._excess = 0.0
         self._it_fresh = None
+        self._horizon = 1
         self._t_factor = 0.0
         self._fixed_sig = None
         self.n_factor = 0
@@ -268,10 +272,16 @@ class FlowSolver:
             # the extra iterations are those beyond what the fresh factor needed on its first solve (at this
             # tolerance and single-precision factor that is often 2, not 1: counting from 1 would refactor a
             # factor that has not aged at all)
+            # With a known horizon (the conductances stay as they are for ``horizon`` solves, this one included),
+            # a factor whose extra iterations over the solves left would already pay for a new one is replaced
+            # at once instead of after the excess has accumulated: after a refresh of conductances frozen for
+            # 100 steps, the old factor costs 5-6 iterations a step at 2e5 pores.
             if self._it_fresh is None:
                 self._it_fresh = it
-            self._excess += max(it - self._it_fresh, 0)
-            if it > self.refactor_iters or self._excess > self.refactor_price_iters():
+            extra = max(it - self._it_fresh, 0)
+            self._excess += extra
+            price = self.refactor_price_iters()
+            if it > self.refactor_iters or self._excess > price or extra * (self._horizon - 1) > price:
                 self._fac = None     # degraded preconditioner: refactor at the next step
         self.last_iters = it
         self.total_iters += it
@@ -331,8 +341,11 @@ class FlowSolver:
                                solver=self.solver, tol_pa=tol)
 
     # ---------------------------------------------------------------- one time step
-    def step(self, dt, p, m, V_old, V_new, cond, fixed, p_fixed, source):
-        """Advance pressures ``p`` and contents ``m`` (in place) over dt.  Returns the pressure increment."""
+    def step(self, dt, p, m, V_old, V_new, cond, fixed, p_fixed, source, horizon=1):
+        """Advance pressures ``p`` and contents ``m`` (in place) over dt.  Returns the pressure increment.
+        ``horizon``: the number of solves, this one included, that will use these conductances (1: unknown or
+        refreshed every step); it lets the refactoring rule replace a stale factor at once (``solve``)."""
+        self._horizon = max(int(horizon), 1)
         sig = (id(fixed), int(np.count_nonzero(fixed)))
         if sig != self._fixed_sig:
             self._fac = None

@@ -312,3 +312,42 @@ def test_fused_assembly_matches_the_backward_euler_system(extrapolate):
     dg2, off2, rhs2 = np.zeros(n), np.zeros(len(fs.conns)), np.zeros(n)
     tsys.assemble_throats(fs.conns, geo.cond, dt, V, V_old, p, KF, fixed, p_fixed, src, dg2, off2, rhs2)
     assert np.array_equal(dg2, dg) and np.array_equal(off2, off) and np.array_equal(rhs2, rhs)
+
+
+def test_known_horizon_replaces_a_stale_factor_at_once():
+    """A jump of the conductances (a refresh after they were frozen) leaves the factor stale: here 6 CG iterations
+    a step instead of the fresh factor's 2.  Told that the new conductances stay for 20 solves (``horizon``),
+    the solver sees that the extra iterations over the solves left (4 x 19) exceed the price of a factorisation
+    (40 iterations) and refactors at the next step; without the horizon the ski-rental rule waits until the
+    summed excess passes the price (~10 steps).  Expected: exactly one refactorisation in both runs, at the
+    second solve with the horizon and later than the fifth without; fewer iterations in total with it."""
+    runs = {}
+    for hint in (True, False):
+        box, pos, rad, net, geo, fs = _setup(n=150, seed=1, w0=1e-7)
+        n = net.n_pores
+        fixed = np.zeros(n, dtype=np.bool_)
+        fixed[net.wall_pores(3)] = True
+        p, m, z = np.zeros(n), geo.area.copy(), np.zeros(n)
+        rng = np.random.default_rng(0)
+        V = geo.area.copy()
+        cond0 = geo.cond.copy()
+        for _ in range(5):
+            Vn = V * (1 + 1e-4 * rng.normal(size=n))
+            fs.step(1e-6, p, m, V, Vn, cond0, fixed, z, z)
+            V = Vn
+        nf0 = fs.n_factor
+        cond1 = cond0 * np.exp(rng.uniform(-0.02, 0.02, size=len(cond0)))
+        its, facs = [], []
+        for k in range(20):
+            Vn = V * (1 + 1e-4 * rng.normal(size=n))
+            fs.step(1e-6, p, m, V, Vn, cond1, fixed, z, z, horizon=(20 - k) if hint else 1)
+            V = Vn
+            its.append(fs.last_iters)
+            facs.append(fs.n_factor - nf0)
+        runs[hint] = (its, facs)
+    its_h, facs_h = runs[True]
+    its_n, facs_n = runs[False]
+    assert its_h[0] > its_h[-1]                     # the first solve ran on the stale factor
+    assert facs_h[0] == 0 and facs_h[1:] == [1] * 19
+    assert facs_n[-1] == 1 and facs_n.index(1) > 5
+    assert sum(its_h) < sum(its_n)
