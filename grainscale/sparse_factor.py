@@ -303,9 +303,10 @@ class LUSolve:
         L = lu.L
         U = lu.U
         n = lu.shape[0]
-        # L sorted by a double transpose (CSC of L); U^T = CSC of U transposed (lower, diagonal first)
-        Lt = _csc_transpose(n, L.indptr, L.indices, L.data)
-        Ls = _csc_transpose(n, *Lt)
+        # L with its rows sorted in each column (SuperLU's are not); U^T = CSC of U transposed (lower, diagonal
+        # first, sorted by the transpose)
+        L.sort_indices()
+        Ls = (L.indptr.astype(np.int64), L.indices.astype(np.int32), L.data)
         Ut = _csc_transpose(n, U.indptr, U.indices, U.data)
         # supernodes store one row list per group of columns and float32 values: ~30 % fewer bytes than column
         # CSC for the sweeps (the factor leaves the caches at 2e5 pores); CG corrects the single precision
