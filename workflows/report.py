@@ -91,6 +91,17 @@ class ReportBuilder:
         return path
 
 
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (reports are written without a display), imported on first use so
+    that a run that writes no figure never loads matplotlib."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def report_checks(h5: h5py.File, rep: ReportBuilder) -> None:
     """Every ``/checks/<name>`` of a results file into the report (``rep.check``: value, tolerance, pass, detail)."""
     if "checks" in h5:

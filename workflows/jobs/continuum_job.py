@@ -42,6 +42,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from workflows.report import pyplot
 from workflows.schema import Key, REQUIRED, Section
 
 log = logging.getLogger(__name__)
@@ -501,10 +502,7 @@ def _write_xdmf(ctx, sol, mesh):
 
 # ------------------------------------------------------------------------------------------------- report
 def report(h5: h5py.File, rep) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     if "continuum" not in h5:
         rep.section("Continuum", "no /continuum group in results.h5")

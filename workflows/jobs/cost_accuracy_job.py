@@ -38,6 +38,7 @@ from workflows.jobs.fluid_setup import FLUID, PACKING
 from workflows.jobs.multiscale_columns import (_slab_pressures, compare, continuum_column, continuum_times, derived,
                                                grain_column, make_packing, measure_parameters, schedule)
 from workflows.jobs.multiscale_job import CONT, MULTI, _preload_pa, _stage, stage_packing, stage_parameters, wall_load
+from workflows.report import pyplot
 from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)
@@ -193,10 +194,7 @@ def error_budget(arr: np.ndarray) -> dict:
 
 
 def report_cost(h5, rep) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     if "cost_accuracy/runs" not in h5:
         rep.section("Cost-accuracy", "no /cost_accuracy results")

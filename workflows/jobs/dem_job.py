@@ -23,6 +23,7 @@ import math
 import h5py
 import numpy as np
 
+from workflows.report import pyplot
 from workflows.results import flatten
 from workflows.schema import Key, Section
 
@@ -229,9 +230,7 @@ def run_pack(ctx) -> None:
 
 
 def report_pack(h5: h5py.File, rep) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from matplotlib.collections import PatchCollection
     from matplotlib.patches import Circle
 
@@ -342,9 +341,7 @@ def _walls(sim, sc, model):
 
 
 def report_biaxial(h5: h5py.File, rep) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     if "grainscale/biaxial" not in h5:
         rep.section("Biaxial", "no /grainscale/biaxial in results.h5")
@@ -430,9 +427,7 @@ def run_oedometer(ctx) -> None:
 
 
 def report_oedometer(h5: h5py.File, rep) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     if "grainscale/oedometer" not in h5:
         rep.section("Oedometer", "no /grainscale/oedometer in results.h5")

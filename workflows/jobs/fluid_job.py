@@ -45,7 +45,7 @@ from workflows.jobs.consolidation_reference import (diffusion_1d, load_history, 
 from workflows.jobs.fluid_setup import (FLUID, PACKING, PRESSURE_INTERVAL_LIMIT, add_fluid, dense_packing,
                                         drained_oedometric_modulus, fix_walls_and_rest, load_top,
                                         network_permeability, overconsolidate, relax_to_rest)
-from workflows.report import report_checks
+from workflows.report import pyplot, report_checks
 from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)
@@ -352,10 +352,7 @@ def _report(name, plots):
     """Report builder: ``plots`` = [(x key, [y keys], title)]; 2D y arrays (nt, nx) against x (nx) are drawn as
     one line per row, the second key dashed (the analytic solution)."""
     def report(h5, rep):
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot()
 
         g = h5.get(f"grainscale/fluid/{name}")
         if g is None:

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from workflows.jobs.fluid_setup import FLUID, PACKING, add_fluid, dense_packing, network_permeability
-from workflows.report import report_checks
+from workflows.report import pyplot, report_checks
 from workflows.schema import Key, Section
 
 TENSION = Section("tension", [
@@ -160,10 +160,7 @@ def run_fracture_tension(ctx):
 
 
 def report_fracture_tension(h5, rep):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     g = h5.get("grainscale/fracture/tension")
     if g is None:

@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from workflows.jobs.fluid_setup import PACKING, dense_packing, network_permeability, relax_to_rest
-from workflows.report import report_checks
+from workflows.report import pyplot, report_checks
 from workflows.schema import Key, Section
 
 GAS = Section("gas", [
@@ -220,10 +220,7 @@ def run_gas(ctx):
 
 
 def report_gas(h5, rep):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from matplotlib.collections import PolyCollection
 
     g = h5.get("grainscale/fracture/gas")

@@ -55,6 +55,7 @@ from workflows.jobs.fluid_setup import FLUID, PACKING
 from workflows.jobs.multiscale_columns import (LAYER_RATIO_WARN, _slab_pressures, _spread_sample, continuum_column,
                                                continuum_times, derived, grain_column, layer_modulus_ratio,
                                                make_packing, measure_parameters, preload, schedule, slab_edges)
+from workflows.report import pyplot
 from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)
@@ -368,10 +369,7 @@ def _scene_file_path(ctx, name):
 
 # ---------------------------------------------------------------------------------------------- reports
 def report(h5, rep) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     if "multiscale" not in h5 or "grainscale/consolidation" not in h5:
         rep.section("Multiscale", "no /multiscale results in results.h5")

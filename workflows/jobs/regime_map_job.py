@@ -18,7 +18,7 @@ import numpy as np
 
 from workflows.jobs.fluid_setup import PACKING
 from workflows.jobs.gas_invasion_job import GAS, run_gas_invasion
-from workflows.report import report_checks
+from workflows.report import pyplot, report_checks
 from workflows.schema import Key, Section
 
 REGIME = Section("regime", [
@@ -100,10 +100,7 @@ def run_regime(ctx):
 
 
 def report_regime(h5, rep):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     g = h5.get("grainscale/fracture/regime")
     if g is None:

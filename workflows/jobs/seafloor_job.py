@@ -17,6 +17,7 @@ import numpy as np
 from workflows.jobs.fluid_setup import FLUID, PACKING
 from workflows.jobs.multiscale_columns import make_packing, measure_parameters
 from workflows.jobs.multiscale_job import MULTI, _preload_pa, _scene_file_path, _stage, _xdmf
+from workflows.report import pyplot
 from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)
@@ -151,10 +152,7 @@ def run_seafloor(ctx) -> None:
 
 
 def report_seafloor(h5, rep) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     if "seafloor" not in h5:
         rep.section("Layered seafloor", "no /seafloor results")

@@ -26,6 +26,7 @@ import logging
 
 import numpy as np
 
+from workflows.report import pyplot
 from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)
@@ -220,10 +221,7 @@ def _hex_checks(res, p, scene) -> None:
 
 
 def report(h5, rep) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from upscaling.properties import EffectiveProperties
 
