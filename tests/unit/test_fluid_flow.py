@@ -23,6 +23,18 @@ def _setup(n=150, seed=1, w0=1e-7, solver="lu-pcg", box_r=(40, 30), rtol=1e-8):
     return box, pos, rad, net, geo, fs
 
 
+def _spatial_network(seed):
+    """600 disks in a walled box, pores in Hilbert order (as FluidEffect builds them), geometry and conductances."""
+    box = np.array([0, 80 * R, 0, 60 * R])
+    pos, rad = rsa_disks(600, box, R, seed=seed)
+    net = build_network(pos, rad, walls=box, spatial_sort=True)
+    geo = PoreGeometry(net, rad, w0=1e-7, v_floor=1e-4 * R * R)
+    geo.update_positions(pos, wallpos=box)
+    geo.update_areas()
+    geo.update_conductances(MU)
+    return net, geo
+
+
 def _zeros(n):
     return np.zeros(n, dtype=np.bool_), np.zeros(n), np.zeros(n)
 
@@ -183,13 +195,7 @@ def test_nested_dissection_ordering_solves_the_same_system(monkeypatch):
     import grainscale.fluid_flow as ff
 
     monkeypatch.setattr(ff, "ND_LEAF", 64)
-    box = np.array([0, 80 * R, 0, 60 * R])
-    pos, rad = rsa_disks(600, box, R, seed=2)
-    net = build_network(pos, rad, walls=box, spatial_sort=True)
-    geo = PoreGeometry(net, rad, w0=1e-7, v_floor=1e-4 * R * R)
-    geo.update_positions(pos, wallpos=box)
-    geo.update_areas()
-    geo.update_conductances(MU)
+    net, geo = _spatial_network(seed=2)
     n = net.n_pores
     xy = geo.centroids()
     perm = ff.nested_dissection(*ff.csr_pattern(n, net.th_tri)[:2], xy, leaf=64)
@@ -226,13 +232,7 @@ def test_supernodal_sweeps_match_superlu_solve():
 
     import grainscale.fluid_flow as ff
 
-    box = np.array([0, 80 * R, 0, 60 * R])
-    pos, rad = rsa_disks(600, box, R, seed=4)
-    net = build_network(pos, rad, walls=box, spatial_sort=True)
-    geo = PoreGeometry(net, rad, w0=1e-7, v_floor=1e-4 * R * R)
-    geo.update_positions(pos, wallpos=box)
-    geo.update_areas()
-    geo.update_conductances(MU)
+    net, geo = _spatial_network(seed=4)
     n = net.n_pores
     rng = np.random.default_rng(0)
     b = rng.normal(size=n)
