@@ -1,8 +1,10 @@
 """Benchmark of the coupled flow part per pore-step: geometry (pore areas), conductances, assembly + solve,
 pressure forces; on random packings of 1k / 10k / 100k grains with water (Kf = 2.2 GPa) at the DEM step.
 
-Modes: conductances refreshed every step, or every 100 steps; solvers compared in one table (SuperLU-factor
-preconditioned CG warm-started = the default, Jacobi CG, a direct factorisation every step).  Grains move by a
+Modes: conductances refreshed every step, or every 100 steps; solvers compared in one table (CG warm-started and
+preconditioned by the built-in supernodal Cholesky factor = the default "cholesky-pcg", the same preconditioned by
+SuperLU's LU factor "lu-pcg" (the default until run J, both refresh intervals, same process), Jacobi CG, a direct
+factorisation every step).  Grains move by a
 small random velocity each step (quasi-static DEM-like motion, 1e-5 radius per step), outside the timed part.
 
     python benchmarks/bench_flow.py --sizes 1000 10000 100000 --steps 200
@@ -36,6 +38,7 @@ from grainscale.pore_network import build_network, rsa_disks  # noqa: E402
 
 R = 1e-4
 KF = 2.2e9
+FACTOR_PCG = ("cholesky-pcg", "lu-pcg")      # factor-preconditioned CG: timed at every refresh interval
 MU = 1e-3
 
 
@@ -225,7 +228,7 @@ def main(argv=None):
     ap.add_argument("--refresh", type=int, nargs="+", default=[1, 100], help="conductance refresh intervals")
     ap.add_argument("--no-baseline", action="store_true",
                     help="skip the baseline (Qhull numbering, MMD ordering) lu-pcg rows run in the same process")
-    ap.add_argument("--solvers", nargs="+", default=["lu-pcg", "jacobi-pcg", "direct"])
+    ap.add_argument("--solvers", nargs="+", default=["cholesky-pcg", "lu-pcg", "jacobi-pcg", "direct"])
     ap.add_argument("--direct-max", type=int, default=10000, help="largest size for the direct solver")
     ap.add_argument("--jacobi-max", type=int, default=10000, help="largest size for Jacobi CG")
     ap.add_argument("--coupled", type=int, default=1000, help="grains of the coupled-step benchmark (0 = skip)")
@@ -263,10 +266,10 @@ def main(argv=None):
     for sv in a.solvers:
         run(box, pos, rad, 3, 1, sv, warm=1)
     run(box, pos, rad, 3, 1, "lu-pcg", warm=1, spatial_sort=False, ordering="mmd")
-    variants = [("lu-pcg", True, "auto", "new")]
+    variants = [("cholesky-pcg", True, "auto", "new")]
     if not a.no_baseline:
         variants.append(("lu-pcg", False, "mmd", "baseline"))
-    variants += [(sv, True, "auto", "new") for sv in a.solvers if sv != "lu-pcg"]
+    variants += [(sv, True, "auto", "new") for sv in a.solvers if sv != "cholesky-pcg"]
     rows = []
     for n in a.sizes:
         box, pos, rad = packing(n)
@@ -274,9 +277,9 @@ def main(argv=None):
             if sv == "direct" and n > a.direct_max or sv == "jacobi-pcg" and n > a.jacobi_max:
                 continue
             for refresh in a.refresh:
-                if sv != "lu-pcg" and refresh != 1:
+                if sv not in FACTOR_PCG and refresh != 1:
                     continue
-                steps = a.steps if sv == "lu-pcg" else max(10, a.steps // 10)
+                steps = a.steps if sv in FACTOR_PCG else max(10, a.steps // 10)
                 la = os.getloadavg()[0]
                 r = run(box, pos, rad, steps, refresh, sv, spatial_sort=srt, ordering=order)
                 r.update(variant=tag, load=(la, os.getloadavg()[0]))
@@ -289,15 +292,19 @@ def main(argv=None):
                       f"first factor {r['first_factor_s']:.2f} s; load {la:.2f}-{r['load'][1]:.2f}", flush=True)
     cpl = []
     if a.coupled:
-        for ce, model in ((1, "current"), (100, "current"), (1, "previous"), (100, "previous")):
+        for ce, model, sv in ((1, "current", "cholesky-pcg"), (100, "current", "cholesky-pcg"),
+                              (1, "current", "lu-pcg"), (100, "current", "lu-pcg"),
+                              (1, "previous", "lu-pcg"), (100, "previous", "lu-pcg")):
             prev = model == "previous"
             c = coupled(a.coupled, fluid_kw={"residual_aperture_m": 1e-5, "conductance_every": ce,
-                                             "damping_reference": "rest" if prev else "neighbours"},
+                                             "damping_reference": "rest" if prev else "neighbours",
+                                             "solver": sv},
                         throat_shear=not prev)
+            c["solver"] = sv
             c["conductance_every"] = ce
             c["model"] = model
             cpl.append(c)
-            print(f"coupled {c['grains']} grains / {c['pores']} pores, {model} model, conductances every {ce}: "
+            print(f"coupled {c['grains']} grains / {c['pores']} pores, {model} model, {sv}, conductances every {ce}: "
                   f"{c['coupled_ms']:.3f} ms per coupled step, CPU median (min {c['coupled_min_ms']:.3f}; "
                   f"{c['iters_per_step']:.2f} CG iterations per step, {c['factorisations']} factorisations in "
                   f"{c['steps']} steps; dry DEM {c['dry_ms']:.3f} ms; fluid part "
@@ -318,7 +325,7 @@ def main(argv=None):
               f"{_fmt(r['factor_nnz_per_pore'], '.1f')} | {_fmt(r['sweep_ns_per_nnz'], '.2f')} | "
               f"{r['load'][0]:.1f}-{r['load'][1]:.1f} |")
     bars = {}
-    new_rows = [r for r in rows if r["solver"] == "lu-pcg" and r["variant"] == "new"]
+    new_rows = [r for r in rows if r["solver"] == "cholesky-pcg" and r["variant"] == "new"]
     for refresh, bar in ((100, 0.3), (1, 0.8)):
         rr = sorted((r for r in new_rows if r["refresh"] == refresh), key=lambda r: r["grains"])
         if not rr:
@@ -340,16 +347,22 @@ def main(argv=None):
         for b in base:
             nr = next(r for r in rr if r["grains"] == b["grains"])
             bars[f"refresh_{refresh}"][f"speedup_vs_baseline_{b['grains']}"] = b["cpu_mean"] / nr["cpu_mean"]
+        # the built-in factor against SuperLU's, same process, same network and schedule rule
+        for b in rows:
+            if b["solver"] == "lu-pcg" and b["variant"] == "new" and b["refresh"] == refresh:
+                nr = next(r for r in rr if r["grains"] == b["grains"])
+                bars[f"refresh_{refresh}"][f"speedup_vs_superlu_{b['grains']}"] = b["cpu_mean"] / nr["cpu_mean"]
     print()
     for k, v in bars.items():
         print(f"bar {k}: {v}")
     if cpl:
         print()
-        print("| coupled step | grains | pores | conductances every | coupled ms (CPU median) | min | CG iters / step | "
-              "factorisations | dry DEM ms | fluid ms | Yade ms |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|")
+        print("| coupled step | solver | grains | pores | conductances every | coupled ms (CPU median) | min | "
+              "CG iters / step | factorisations | dry DEM ms | fluid ms | Yade ms |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
         for c in cpl:
-            print(f"| {c['model']} | {c['grains']} | {c['pores']} | {c['conductance_every']} | {c['coupled_ms']:.3f} | "
+            print(f"| {c['model']} | {c['solver']} | {c['grains']} | {c['pores']} | {c['conductance_every']} | "
+                  f"{c['coupled_ms']:.3f} | "
                   f"{c['coupled_min_ms']:.3f} | {c['iters_per_step']:.2f} | {c['factorisations']} / {c['steps']} | "
                   f"{c['dry_ms']:.3f} | {c['fluid_ms']:.3f} | 2.3-3.1 |")
     print(json.dumps({"bench": "flow", "rows": rows, "coupled": cpl, "bars": bars}))

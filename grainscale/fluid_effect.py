@@ -66,7 +66,7 @@ class FluidEffect:
     name = "fluid"
 
     def __init__(self, bulk_modulus=2.2e9, viscosity=1.0e-3, residual_aperture=None, boundary=None,
-                 drained_pressure=None, fed_flux=None, initial_pressure=0.0, solver="lu-pcg",
+                 drained_pressure=None, fed_flux=None, initial_pressure=0.0, solver="cholesky-pcg",
                  pressure_every=1, conductance_every=1, rebuild_tol=0.05, check_every=10, v_floor_frac=1e-4,
                  rtol=1e-6, atol=1e-3, refactor_iters=8, wall_band=None, throat_shear=True):
         if not bulk_modulus > 0:

@@ -59,7 +59,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import InstabilityError
-from .sparse_factor import ND_LEAF, ND_MIN_PORES, LUSolve, nested_dissection
+from .sparse_factor import ND_LEAF, ND_MIN_PORES, CholeskySolve, LUSolve, nested_dissection
+from .supernodal_cholesky import analyse
 from .throat_system import (absmax, assemble_start, assemble_throats, axpy2_check, dot, extrapolate, fill_csr,
                             finish_step, matvec_dot, residual, xpby)
 
@@ -67,8 +68,9 @@ log = logging.getLogger(__name__)
 
 __all__ = ["FlowSolver", "SOLVERS", "ORDERINGS", "csr_pattern", "nested_dissection", "assemble_throats"]
 
-SOLVERS = ("lu-pcg", "cholmod-pcg", "jacobi-pcg", "direct")
+SOLVERS = ("cholesky-pcg", "lu-pcg", "cholmod-pcg", "jacobi-pcg", "direct")
 ORDERINGS = ("auto", "mmd", "nd")
+CHOLESKY_PRICE_ITERS = 7.0     # a "cholesky-pcg" factorisation at 2e3 pores, in CG iterations (refactor_price_iters)
 
 
 def csr_pattern(n, conns):
@@ -118,7 +120,7 @@ def _positions(indptr, indices, conns, pos, diag):
 class FlowSolver:
     """Pressure solver on a fixed network topology (``n`` pores, ``conns`` (Nth,2))."""
 
-    def __init__(self, n, conns, kf, mu, solver="lu-pcg", rtol=1e-6, atol=1e-3, maxiter=2000,
+    def __init__(self, n, conns, kf, mu, solver="cholesky-pcg", rtol=1e-6, atol=1e-3, maxiter=2000,
                  refactor_iters=8, xy=None, ordering="auto", refactor_price_iters=None):
         if solver not in SOLVERS:
             raise ValueError(f"solver = {solver!r}; expected one of {SOLVERS}")
@@ -134,8 +136,8 @@ class FlowSolver:
             try:
                 from sksparse.cholmod import cholesky  # noqa: F401
             except ImportError:
-                log.warning("scikit-sparse (CHOLMOD) not importable; using SuperLU ('lu-pcg')")
-                solver = "lu-pcg"
+                log.warning("scikit-sparse (CHOLMOD) not importable; using the built-in factor ('cholesky-pcg')")
+                solver = "cholesky-pcg"
         self.solver = solver
         self.n = int(n)
         # int32: fewer bytes per pass over the throats, which leave the caches at 2e5 pores (matrix-vector
@@ -154,6 +156,7 @@ class FlowSolver:
         self.ordering = ordering
         self._xy = None if xy is None else np.array(xy, dtype=np.float64).reshape(-1, 2)
         self._pre = None           # nested-dissection permutation (new -> old), computed at the first factor
+        self._chol = None          # "cholesky-pcg": the factor object, its pattern analysed once per topology
         self.t_order = 0.0
         self.data = np.zeros(len(self.indices))
         self.dg = np.zeros(self.n)
@@ -198,6 +201,23 @@ class FlowSolver:
             from sksparse.cholmod import cholesky
             f = cholesky(self.matrix().tocsc())
             self._fac = f
+        elif self.solver == "cholesky-pcg":
+            if self._chol is None:
+                t1 = time.perf_counter()
+                if self.ordering == "nd":
+                    pre = nested_dissection(self.indptr, self.indices, self._xy, leaf=ND_LEAF)
+                else:
+                    # SuperLU's MMD(A^T+A) without pivoting is symmetric (perm_r = perm_c, old -> new)
+                    lu = spla.splu(self.matrix().tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                   options=dict(SymmetricMode=True))
+                    pre = np.argsort(lu.perm_c)
+                pattern = analyse(self.n, self.conns, pre)
+                self.t_order = time.perf_counter() - t1
+                t0 += self.t_order       # once per topology: not part of the refactoring price
+                self._chol = CholeskySolve(pattern, self.dg, self.off)
+            else:
+                self._chol.refactor(self.dg, self.off)
+            self._fac = self._chol
         elif self.ordering == "nd":
             if self._pre is None:
                 self._setup_nd()
@@ -234,20 +254,22 @@ class FlowSolver:
 
     def refactor_price_iters(self) -> float:
         """The price of a factorisation in CG iterations (module docstring): the ``refactor_price_iters`` given,
-        else a model of the measured ratio of a factorisation to one iteration (run E, flow.md): 40 with the
-        nested-dissection ordering, and 40 sqrt(n / 2000) (at least 40) with MMD, whose factorisation grows
-        faster (measured 40-55 at 2e3 pores, 120-165 at 2e4, 40-52 at 2e5 with nested dissection).  Depends on
-        the size and the ordering only, so the refactoring schedule is the same on every run."""
+        else a model of the measured ratio of a factorisation to one iteration (flow.md, runs E and J).  For the
+        built-in supernodal Cholesky ("cholesky-pcg") 12 with the nested-dissection ordering and 7 sqrt(n / 2000)
+        (at least 7) with MMD (measured 6.9 at 2e3 pores, 25 at 2e4 with MMD, 12 at 2e5 with nested dissection);
+        for SuperLU ("lu-pcg") 40 and 40 sqrt(n / 2000) (measured 40-55 at 2e3, 120-165 at 2e4, 30-52 at 2e5).
+        Depends on the solver, size and ordering only, so the refactoring schedule is the same on every run."""
         if self._price is not None:
             return self._price
+        base = CHOLESKY_PRICE_ITERS if self.solver == "cholesky-pcg" else 40.0
         if self.ordering == "nd":
-            return 40.0
-        return 40.0 * max(1.0, (self.n / 2000.0) ** 0.5)
+            return base * (12.0 / 7.0 if self.solver == "cholesky-pcg" else 1.0)
+        return base * max(1.0, (self.n / 2000.0) ** 0.5)
 
     def _precond(self, r, out):
         if self.solver == "jacobi-pcg":
             np.divide(r, self.dg, out=out)
-        elif isinstance(self._fac, LUSolve):
+        elif isinstance(self._fac, (LUSolve, CholeskySolve)):
             self._fac(r, out)
         else:
             out[:] = self._fac(r)
@@ -288,7 +310,7 @@ class FlowSolver:
 
     def _precond_dot(self, r, out):
         """out = M^{-1} r; returns r.out."""
-        if isinstance(self._fac, LUSolve):
+        if isinstance(self._fac, (LUSolve, CholeskySolve)):
             return self._fac.solve_dot(r, out)
         self._precond(r, out)
         return dot(r, out)

@@ -23,7 +23,7 @@ import scipy.sparse.linalg as spla
 
 from .errors import InstabilityError
 
-__all__ = ["nested_dissection", "LUSolve", "ND_MIN_PORES", "ND_LEAF"]
+__all__ = ["nested_dissection", "LUSolve", "CholeskySolve", "ND_MIN_PORES", "ND_LEAF"]
 
 ND_MIN_PORES = 40000     # "auto": nested dissection from this many pores on (MMD below: less fill there)
 ND_LEAF = 1024           # nested-dissection parts of at most this many pores are ordered by MMD
@@ -230,6 +230,55 @@ def _sn_backward(sn, tri_ptr, tri, r_ptr, r_idx, rv_ptr, rv, dinv, acc, w):
 
 
 @numba.njit(cache=True)
+def _sn_backward_unit(sn, tri_ptr, tri, r_ptr, r_idx, rv_ptr, rv, dinv, acc, w):
+    """Solve D L^T x = w in place, L = I + M unit lower packed by supernodes (gather form): from the last column,
+    x_j = w_j dinv_j - sum_{i>j} M_ij x_i."""
+    ns = sn.shape[0] - 1
+    for s in range(ns - 1, -1, -1):
+        c0 = sn[s]
+        b = sn[s + 1] - c0
+        r0 = r_ptr[s]
+        nr = r_ptr[s + 1] - r0
+        v = rv_ptr[s]
+        if b == 1:
+            a = 0.0
+            for k in range(nr):
+                a += rv[v + k] * w[r_idx[r0 + k]]
+            w[c0] = w[c0] * dinv[c0] - a
+            continue
+        for lc in range(b):
+            acc[lc] = 0.0
+        for k in range(nr):
+            xr = w[r_idx[r0 + k]]
+            base = v + k * b
+            for lc in range(b):
+                acc[lc] += rv[base + lc] * xr
+        for lc in range(b - 1, -1, -1):
+            off = tri_ptr[s] + lc * (b - 1) - lc * (lc - 1) // 2
+            a = acc[lc]
+            for lr in range(lc + 1, b):
+                a += tri[off + lr - lc - 1] * w[c0 + lr]
+            w[c0 + lc] = w[c0 + lc] * dinv[c0 + lc] - a
+
+
+@numba.njit(cache=True)
+def _ldl_solve(l0, l1, l2, l3, l4, l5, l6, dinv, inv, acc, b, w, x):
+    """x = A^{-1} b from A[pre][:, pre] = L D L^T packed by supernodes (``supernodal_cholesky``; ``inv`` old ->
+    new): forward sweep with L, backward with D L^T; float32 factor, float64 accumulation.  Returns b.x."""
+    n = b.shape[0]
+    for i in range(n):
+        w[inv[i]] = b[i]
+    _sn_forward(l0, l1, l2, l3, l4, l5, l6, w)
+    _sn_backward_unit(l0, l1, l2, l3, l4, l5, l6, dinv, acc, w)
+    s = 0.0
+    for i in range(n):
+        xi = w[inv[i]]
+        x[i] = xi
+        s += b[i] * xi
+    return s
+
+
+@numba.njit(cache=True)
 def _sn_solve(l0, l1, l2, l3, l4, l5, l6, u0, u1, u2, u3, u4, u5, u6, dinv, perm_r, perm_c, acc, b, w, x):
     """x = A^{-1} b from SuperLU factors ``Pr A Pc = L U`` packed by supernodes (``_pack_lower``): forward sweep
     with L, backward with U (through U^T); float32 factors, float64 accumulation.  Returns b.x (CG's r.z)."""
@@ -335,3 +384,32 @@ class LUSolve:
     def solve_dot(self, r, out):
         """out = A^{-1} r; returns r.out."""
         return _sn_solve(*self.L, *self.U, self.dinv, self.perm_r, self.perm_c, self.acc, r, self.w, out)
+
+
+class CholeskySolve:
+    """Callable x = A^{-1} r with a supernodal L D L^T factor of the throat-form system (``supernodal_cholesky``):
+    ``CholeskySolve(pattern, dg, off)``; ``refactor(dg, off)`` recomputes the values on the same pattern."""
+
+    def __init__(self, pattern, dg, off):
+        self.pattern = pattern
+        self._work = None
+        self.inv = pattern.inv
+        self.w = np.zeros(pattern.n)
+        self.acc = np.zeros(max(int(np.diff(pattern.sn).max()), 1))
+        self.nnz = 2 * pattern.nnz - pattern.n      # of L + D L^T, comparable with SuperLU's L + U
+        self.refactor(dg, off)
+
+    def refactor(self, dg, off):
+        from .supernodal_cholesky import factor_numeric, pack_unit_lower
+        self._work = factor_numeric(self.pattern, dg, off, self._work)
+        self.L, self.dinv = pack_unit_lower(self.pattern, self._work)
+
+    def __call__(self, r, out=None):
+        if out is None:
+            out = np.empty_like(r)
+        self.solve_dot(r, out)
+        return out
+
+    def solve_dot(self, r, out):
+        """out = A^{-1} r; returns r.out."""
+        return _ldl_solve(*self.L, self.dinv, self.inv, self.acc, r, self.w, out)

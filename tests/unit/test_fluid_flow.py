@@ -11,7 +11,7 @@ KF = 2.2e9
 MU = 1e-3
 
 
-def _setup(n=150, seed=1, w0=1e-7, solver="lu-pcg", box_r=(40, 30), rtol=1e-8):
+def _setup(n=150, seed=1, w0=1e-7, solver="cholesky-pcg", box_r=(40, 30), rtol=1e-8, price=None):
     box = np.array([0, box_r[0] * R, 0, box_r[1] * R])
     pos, rad = rsa_disks(n, box, R, seed=seed)
     net = build_network(pos, rad, walls=box)
@@ -19,7 +19,7 @@ def _setup(n=150, seed=1, w0=1e-7, solver="lu-pcg", box_r=(40, 30), rtol=1e-8):
     geo.update_positions(pos, wallpos=box)
     geo.update_areas()
     geo.update_conductances(MU)
-    fs = FlowSolver(net.n_pores, net.th_tri, KF, MU, solver=solver, rtol=rtol)
+    fs = FlowSolver(net.n_pores, net.th_tri, KF, MU, solver=solver, rtol=rtol, refactor_price_iters=price)
     return box, pos, rad, net, geo, fs
 
 
@@ -169,10 +169,10 @@ def test_zero_apertures_and_collapsing_pore_stay_finite():
     assert geo.n_inverted == 0
 
 
-@pytest.mark.parametrize("solver", ["jacobi-pcg", "direct"])
+@pytest.mark.parametrize("solver", ["lu-pcg", "jacobi-pcg", "direct"])
 def test_solvers_agree(solver):
     res = {}
-    for s in ("lu-pcg", solver):
+    for s in ("cholesky-pcg", solver):
         box, pos, rad, net, geo, fs = _setup(solver=s)
         n = net.n_pores
         fixed = np.zeros(n, dtype=np.bool_)
@@ -186,12 +186,14 @@ def test_solvers_agree(solver):
             fs.step(1e-6, p, m, V, V, geo.cond, fixed, pf, src)
         res[s] = p.copy()
     # both converge to max(atol = 1e-3 Pa, rtol 1e-8 |p|) per pore; compare to 1e-2 Pa on 2e4 Pa
-    assert np.abs(res["lu-pcg"] - res[solver]).max() <= 1e-2
+    assert np.abs(res["cholesky-pcg"] - res[solver]).max() <= 1e-2
 
 
-def test_nested_dissection_ordering_solves_the_same_system(monkeypatch):
-    # ordering="nd" (geometric nested dissection, pre-permuted matrix, SuperLU NATURAL) against the default MMD
-    # on one sealed + drained transient.  Leaves of 64 pores force several dissection levels on ~1300 pores.
+@pytest.mark.parametrize("solver", ["cholesky-pcg", "lu-pcg"])
+def test_nested_dissection_ordering_solves_the_same_system(monkeypatch, solver):
+    # ordering="nd" (geometric nested dissection; the built-in Cholesky on it, or SuperLU NATURAL on the
+    # pre-permuted matrix) against the default MMD on one sealed + drained transient.  Leaves of 64 pores force
+    # several dissection levels on ~1300 pores.
     import grainscale.fluid_flow as ff
 
     monkeypatch.setattr(ff, "ND_LEAF", 64)
@@ -202,7 +204,7 @@ def test_nested_dissection_ordering_solves_the_same_system(monkeypatch):
     assert np.array_equal(np.sort(perm), np.arange(n))      # a permutation
     res = {}
     for order in ("mmd", "nd"):
-        fs = FlowSolver(n, net.th_tri, KF, MU, xy=xy, ordering=order, rtol=1e-8)
+        fs = FlowSolver(n, net.th_tri, KF, MU, xy=xy, ordering=order, rtol=1e-8, solver=solver)
         fixed = np.zeros(n, dtype=np.bool_)
         fixed[net.wall_pores(3)] = True
         pf = np.where(fixed, 0.0, 0.0)
@@ -223,9 +225,10 @@ def test_nested_dissection_ordering_solves_the_same_system(monkeypatch):
     assert np.abs(res["mmd"] - res["nd"]).max() <= 1e-2
 
 
-def test_supernodal_sweeps_match_superlu_solve():
-    # the repacked (supernodal, float32) factor applied by the numba sweeps against SuperLU's own float64 solve of
-    # the same factorisation, on the assembled pore system (both orderings).  float32 factor values: relative
+@pytest.mark.parametrize("solver", ["cholesky-pcg", "lu-pcg"])
+def test_supernodal_sweeps_match_superlu_solve(solver):
+    # the packed (supernodal, float32) factor applied by the numba sweeps, the built-in Cholesky's or SuperLU's LU
+    # repacked, against scipy's float64 direct solve of the assembled pore system (both orderings).  float32 factor values: relative
     # error ~1e-7 per entry, amplified by the conditioning of the nearly incompressible system; 1e-3 relative
     # to max|x| is far below what CG needs from a preconditioner, and a packing error would give O(1)
     import scipy.sparse.linalg as spla
@@ -237,7 +240,7 @@ def test_supernodal_sweeps_match_superlu_solve():
     rng = np.random.default_rng(0)
     b = rng.normal(size=n)
     for order in ("mmd", "nd"):
-        fs = FlowSolver(n, net.th_tri, KF, MU, xy=geo.centroids(), ordering=order)
+        fs = FlowSolver(n, net.th_tri, KF, MU, xy=geo.centroids(), ordering=order, solver=solver)
         fixed = np.zeros(n, dtype=np.bool_)
         fixed[net.wall_pores(3)] = True
         z = np.zeros(n)
@@ -323,7 +326,7 @@ def test_known_horizon_replaces_a_stale_factor_at_once():
     second solve with the horizon and later than the fifth without; fewer iterations in total with it."""
     runs = {}
     for hint in (True, False):
-        box, pos, rad, net, geo, fs = _setup(n=150, seed=1, w0=1e-7)
+        box, pos, rad, net, geo, fs = _setup(n=150, seed=1, w0=1e-7, price=40.0)
         n = net.n_pores
         fixed = np.zeros(n, dtype=np.bool_)
         fixed[net.wall_pores(3)] = True

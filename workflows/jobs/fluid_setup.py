@@ -45,7 +45,8 @@ FLUID = Section("fluid", [
     Key("bulk_modulus_pa", "float", 2.2e9, "fluid bulk modulus Kf", unit="Pa", lo=0.0, lo_open=True),
     Key("viscosity_pa_s", "float", 1e-3, "fluid viscosity", unit="Pa s", lo=0.0, lo_open=True),
     Key("residual_aperture_m", "float", 0.0, "residual aperture w0 (0 = 1e-3 mean radius)", unit="m", lo=0.0),
-    Key("solver", "str", "lu-pcg", "linear solver", choices=("lu-pcg", "cholmod-pcg", "jacobi-pcg", "direct")),
+    Key("solver", "str", "cholesky-pcg", "linear solver",
+        choices=("cholesky-pcg", "lu-pcg", "cholmod-pcg", "jacobi-pcg", "direct")),
     Key("pressure_every", "int", 1, "pressure solve every n mechanical steps (held in between; a held pressure "
         "gains energy every interval: 4-8 run, 16 went unstable on the consolidation column)", lo=1),
     Key("conductance_every", "int", 1, "conductances refreshed every m pressure solves", lo=1),
@@ -133,7 +134,7 @@ def add_fluid(sim, fluid: dict, **kw):
     r = float(sim.grains.radius.mean())
     w0 = fluid.get("residual_aperture_m", 0.0) or 1e-3 * r
     fl = FluidEffect(bulk_modulus=fluid["bulk_modulus_pa"], viscosity=fluid["viscosity_pa_s"], residual_aperture=w0,
-                     solver=fluid.get("solver", "lu-pcg"), pressure_every=fluid.get("pressure_every", 1),
+                     solver=fluid.get("solver", "cholesky-pcg"), pressure_every=fluid.get("pressure_every", 1),
                      conductance_every=fluid.get("conductance_every", 1), rebuild_tol=fluid.get("rebuild_tol", 0.05),
                      rtol=fluid.get("solver_rtol", 1e-6), **kw)
     if isinstance(sim.damping, LocalDamping):

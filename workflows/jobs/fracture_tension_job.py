@@ -84,7 +84,7 @@ def run_tension_material(base, bonded, packing, fluid, cfg):
     w0 = fluid.get("residual_aperture_m", 0.0) or 1e-3 * rmean
     fl = PointInjectionFluid(centre, cfg["injector_radius"] * rmean, 0.0, bulk_modulus=fluid["bulk_modulus_pa"],
                              viscosity=fluid["viscosity_pa_s"], residual_aperture=w0, solver=fluid.get("solver",
-                             "lu-pcg"), boundary={"x_min": "drained", "x_max": "drained"},
+                             "cholesky-pcg"), boundary={"x_min": "drained", "x_max": "drained"},
                              drained_pressure={"x_min": 0.0, "x_max": 0.0}, rebuild_tol=fluid.get("rebuild_tol",
                                                                                                     0.05))
     sim.effects.append(fl)

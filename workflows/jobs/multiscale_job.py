@@ -35,7 +35,7 @@ The columns, the parameters and their comparison are in ``multiscale_columns``; 
 their checkpoints, the results and the report.  Both are reused by ``cost_accuracy_job`` (job ``cost-accuracy``)
 and ``seafloor_job`` (job ``layered-seafloor``).
 
-Resume is exact: every stage is deterministic, the grain-scale pressure solve included (``lu-pcg`` prices its
+Resume is exact: every stage is deterministic, the grain-scale pressure solve included (``cholesky-pcg`` prices its
 refactoring in CG iterations, not in measured time, so its schedule and results are the same on every run;
 ``direct`` is the 4x slower reference).
 
