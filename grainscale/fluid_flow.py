@@ -21,32 +21,35 @@ Boundary pores: drained (``fixed`` mask: p = p_fixed, Dirichlet, eliminated symm
 reservoir is accumulated in ``FlowSolver.drained_volume``), sealed (no flow: the default on every wall), fed
 (imposed source ``s``).
 
-Linear solvers (``solver=``): ``"lu-pcg"`` (default): conjugate gradients warm-started from the last increment,
-preconditioned by a SuperLU factorisation (symmetric fill-reducing ordering, below; no pivoting) of an earlier matrix,
-refactored when CG needs more than ``refactor_iters`` iterations, or when the iterations beyond those of the first solve
-with the factor, summed since the last factorisation, exceed the price of a factorisation counted in iterations,
-``FlowSolver.refactor_price_iters()`` (the ski-rental rule: within a factor 2 of the best refactoring schedule, and the
-best one when the extra iterations grow linearly with the age of the factor), or when the extra iterations of one solve
-times the solves left on the same conductances exceed it (``step(..., horizon=)``; ``FluidEffect`` passes what is left
-of ``conductance_every``, so a refresh of conductances frozen for 100 steps gets a new factor at once). The price is a
-count modelled on the size and ordering, not a timing, so that the schedule, and every result, is the same on every run
-and machine (the measured time ratio of a factorisation to one iteration is 40-165, benchmarks/results/flow.md). The
-factors are repacked by supernodes (groups of consecutive columns with the same rows below them store those rows once),
-float32 values and int32 indices: ~30 % fewer bytes than column CSC (at 2e5 pores the factor, ~60 MB, leaves the 2 MB L2
-and a sweep costs 1.8-2.0 ns per nonzero instead of 1.3 at 2e3); CG corrects the single precision. The system itself is
-kept in throat form (diagonal + one coupling per throat; half the bytes of CSR per matrix-vector product; CSR values are
-filled only to factorise), assembled together with the residuals of both warm starts in one pass, and the CG vector
-operations are fused in pairs (``throat_system``). ``"cholmod-pcg"``: the same with CHOLMOD when scikit-sparse is
-importable (optional, needs libsuitesparse); ``"jacobi-pcg"``: diagonal preconditioner (about 1000 iterations with water
-at the DEM step: the storage term is ~1e-4..1e-3 of the diagonal); ``"direct"``: a fresh SuperLU factorisation every
-step (reference).
+Linear solvers (``solver=``): ``"cholesky-pcg"`` (default): conjugate gradients warm-started from the last
+increment, preconditioned by an exact L D L^T factor of an earlier matrix (``supernodal_cholesky``: the symmetric
+fill-reducing ordering below and the factor's pattern are analysed once per topology, and each refactorisation is
+a numeric left-looking supernodal Cholesky read straight from the throat form), refactored when CG needs more than
+``refactor_iters`` iterations, or when the iterations beyond those of the first solve with the factor, summed since
+the last factorisation, exceed the price of a factorisation counted in iterations, ``FlowSolver.refactor_price_iters()``
+(the ski-rental rule: within a factor 2 of the best refactoring schedule, and the best one when the extra iterations
+grow linearly with the age of the factor), or when the extra iterations of one solve times the solves left on the
+same conductances exceed it (``step(..., horizon=)``; ``FluidEffect`` passes what is left of ``conductance_every``, so
+a refresh of conductances frozen for 100 steps gets a new factor at once). The price is a count modelled on the
+solver, size and ordering, not a timing, so that the schedule, and every result, is the same on every run and
+machine (measured time ratios of a factorisation to one iteration: 7-25 for the built-in factor, 30-165 for SuperLU's,
+benchmarks/results/flow.md, run J). The factor is packed by supernodes (groups of consecutive columns with the same
+rows below them store those rows once), float32 values and int32 indices, and both sweeps read the same unit L (U = D
+L^T is not stored); CG corrects the single precision. At 2e5 pores a sweep costs ~1.7-2.1 ns per nonzero (the
+factor, ~35 MB, leaves the 2 MB L2). ``"lu-pcg"``: the same CG preconditioned by SuperLU's LU factor (the default until
+run J; its L and U repacked in the same layout), 3-4x dearer to refactor (0.65-0.95 s against 0.21-0.23 s at 2e5
+pores). The system itself is kept in throat form (diagonal + one coupling per throat; half the bytes of CSR per
+matrix-vector product; CSR values are filled only for SuperLU and CHOLMOD), assembled together with the residuals of
+both warm starts in one pass, and the CG vector operations are fused in pairs (``throat_system``).
+``"cholmod-pcg"``: the same with CHOLMOD when scikit-sparse is importable (optional, needs libsuitesparse);
+``"jacobi-pcg"``: diagonal preconditioner (about 1000 iterations with water at the DEM step: the storage term is
+~1e-4..1e-3 of the diagonal); ``"direct"``: a fresh SuperLU factorisation every step (reference).
 
 Fill-reducing ordering of the factor (``ordering=``; the ordering and the factor sweeps are in ``sparse_factor``):
-``"mmd"`` (SuperLU's MMD(A^T+A)), ``"nd"`` (geometric nested dissection of the pore centroids ``xy``,
-``nested_dissection``, computed once per topology; the
-pre-permuted matrix is factored with SuperLU's NATURAL order), ``"auto"`` (default: ``"nd"`` from
+``"mmd"`` (SuperLU's MMD(A^T+A), taken once from SuperLU for "cholesky-pcg"), ``"nd"`` (geometric nested dissection
+of the pore centroids ``xy``, ``nested_dissection``, computed once per topology), ``"auto"`` (default: ``"nd"`` from
 ``ND_MIN_PORES`` pores on when ``xy`` is given, else ``"mmd"``).  At 2e5 pores both give ~44 nonzeros of L+U per
-row, but the MMD factorisation takes 10-37 s there and the nested-dissection one ~1 s (measured,
+row, but SuperLU's MMD factorisation takes 10-37 s there and its nested-dissection one ~1 s (measured,
 benchmarks/results/flow.md), which is what makes refactoring affordable when conductances change every step.
 """
 from __future__ import annotations
@@ -59,8 +62,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import InstabilityError
-from .sparse_factor import ND_LEAF, ND_MIN_PORES, CholeskySolve, LUSolve, nested_dissection
-from .supernodal_cholesky import analyse
+from .sparse_factor import ND_LEAF, ND_MIN_PORES, LUSolve, nested_dissection
+from .supernodal_cholesky import CholeskySolve, analyse
 from .throat_system import (absmax, assemble_start, assemble_throats, axpy2_check, dot, extrapolate, fill_csr,
                             finish_step, matvec_dot, residual, xpby)
 

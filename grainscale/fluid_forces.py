@@ -46,29 +46,41 @@ def pressure_forces(tris, tshift, vpos, vrad, vgrain, h, edge_wall, p, grain_for
     ``vwall`` (the network's wall id of each vertex): also add the viscous shear of the throats (module
     docstring), a wall point passing its half to its wall; None: the chord rule alone."""
     nt = tris.shape[0]
+    # forces gathered per vertex first (vertices are numbered along the pores' Hilbert curve, grains are not) and
+    # passed to grains and walls in one pass at the end: local adds instead of three scattered ones per pore
+    vf = np.zeros((vgrain.shape[0], 2))
     for t in range(nt):
         pt = p[t]
         x1, y1, x2, y2 = tri_local(t, tris, tshift, vpos, h)
         px = (0.0, x1, x2)
         py = (0.0, y1, y2)
+        # the three edges k -> k+1 and their lengths, once per pore: a corner's two edges are edge k and the
+        # reverse of edge k+2 (bit for bit what px[k2] - px[k] gives: IEEE subtraction is antisymmetric)
+        dx0 = x1
+        dy0 = y1
+        dx1 = x2 - x1
+        dy1 = y2 - y1
+        dx2 = 0.0 - x2
+        dy2 = 0.0 - y2
+        dxs = (dx0, dx1, dx2)
+        dys = (dy0, dy1, dy2)
+        ls = (math.sqrt(dx0 * dx0 + dy0 * dy0), math.sqrt(dx1 * dx1 + dy1 * dy1), math.sqrt(dx2 * dx2 + dy2 * dy2))
         for k in range(3):
             k1 = (k + 1) % 3
             k2 = (k + 2) % 3
             v = tris[t, k]
             r = vrad[v]
-            e1x = px[k1] - px[k]
-            e1y = py[k1] - py[k]
-            e2x = px[k2] - px[k]
-            e2y = py[k2] - py[k]
+            e1x = dxs[k]
+            e1y = dys[k]
+            e2x = -dxs[k2]
+            e2y = -dys[k2]
+            l1 = ls[k]
+            l2 = ls[k2]
             w = edge_wall[t, k]
             dry = 0.0
             fx = 0.0
             fy = 0.0
-            l1 = 0.0
-            l2 = 0.0
             if r > 0.0:
-                l1 = math.sqrt(e1x * e1x + e1y * e1y)
-                l2 = math.sqrt(e2x * e2x + e2y * e2y)
                 cx = r * (e2x / l2 - e1x / l1)
                 cy = r * (e2y / l2 - e1y / l1)
                 if w >= 0 and dry_walls:
@@ -91,9 +103,6 @@ def pressure_forces(tris, tshift, vpos, vrad, vgrain, h, edge_wall, p, grain_for
                 # throat shear: this vertex's half of the fluid segments of its two edges in the pore (if they
                 # are interior), p rot90(seg) / 2 with seg = -gap e1 / l1 on edge k-k1 and gap e2 / l2 on edge
                 # k-k2 as the contour runs, gap = l - r - r_other (signed)
-                if r == 0.0:
-                    l1 = math.sqrt(e1x * e1x + e1y * e1y)
-                    l2 = math.sqrt(e2x * e2x + e2y * e2y)
                 if edge_wall[t, k2] < 0:
                     s1 = 0.5 * pt * (l1 - r - vrad[tris[t, k1]]) / l1
                     fx += s1 * e1y
@@ -102,13 +111,8 @@ def pressure_forces(tris, tshift, vpos, vrad, vgrain, h, edge_wall, p, grain_for
                     s2 = 0.5 * pt * (l2 - r - vrad[tris[t, k2]]) / l2
                     fx -= s2 * e2y
                     fy += s2 * e2x
-            g = vgrain[v]
-            if g >= 0:
-                grain_force[g, 0] += fx
-                grain_force[g, 1] += fy
-            elif vwall is not None:
-                wall_force[vwall[v], 0] += fx
-                wall_force[vwall[v], 1] += fy
+            vf[v, 0] += fx
+            vf[v, 1] += fy
             if w >= 0:
                 dx = e2x - e1x
                 dy = e2y - e1y
@@ -117,6 +121,14 @@ def pressure_forces(tris, tshift, vpos, vrad, vgrain, h, edge_wall, p, grain_for
                 # outward normal of the domain at this edge (CCW triangle): (dy, -dx) / L
                 wall_force[w, 0] += pt * lw * dy / L
                 wall_force[w, 1] += pt * lw * (-dx) / L
+    for v in range(vgrain.shape[0]):
+        g = vgrain[v]
+        if g >= 0:
+            grain_force[g, 0] += vf[v, 0]
+            grain_force[g, 1] += vf[v, 1]
+        elif vwall is not None:
+            wall_force[vwall[v], 0] += vf[v, 0]
+            wall_force[vwall[v], 1] += vf[v, 1]
 
 
 @numba.njit(cache=True)

@@ -6,13 +6,16 @@
   MMD(A^T+A).  For a planar graph of n vertices the factor's fill is O(n log n) (Lipton, Rose & Tarjan 1979), as
   for a good global minimum-degree ordering, but at 2e5 pores it is computed ~10x faster, which is what makes
   refactoring affordable when the conductances change every step (benchmarks/results/flow.md).
-* ``LUSolve``: x = A^{-1} r with the L and U factors of a SuperLU object in numba column sweeps, repacked by
-  supernodes (groups of consecutive columns with the same rows below them store those rows once) in float32 values and
-  int32 indices: ~30 % fewer bytes than column CSC; the preconditioned CG of ``FlowSolver`` corrects the single
-  precision. A solve costs ~1.3 ns per nonzero of L + U at 2e3 pores (in cache) and ~1.8-2.0 ns at 2e5 (the factor,
-  ~60 MB, streams from L3; the indexed accesses, not the bandwidth, set the pace: 2.5-5 GB/s of the 16-25 GB/s a plain
-  stream gets here), and the nonzeros per pore grow like log n (18 for L + U at 2e3 pores, 44 at 2e5), so its cost per
-  pore is ~3x higher at 2e5 pores than at 2e3 (benchmarks/results/flow.md, run G).
+* the sweeps of ``supernodal_cholesky.CholeskySolve`` (the default preconditioner of ``FlowSolver``, ``_ldl_solve``):
+  forward with the unit L, backward with D L^T from the same packed L, so one factor is stored (half the bytes of
+  L + U).
+* ``LUSolve``: the same with the L and U factors of a SuperLU object (``solver="lu-pcg"``), repacked.
+* Both pack by supernodes (groups of consecutive columns with the same rows below them store those rows once),
+  float32 values and int32 indices: ~30 % fewer bytes than column CSC; the preconditioned CG of ``FlowSolver``
+  corrects the single precision. A solve costs ~1.3 ns per nonzero of the two triangles at 2e3 pores (in cache) and
+  ~1.7-2.1 ns at 2e5 (the factor streams from L3; the indexed accesses, not the bandwidth, set the pace: 2.5-5 GB/s
+  of the 16-25 GB/s a plain stream gets here), and the nonzeros per pore grow like log n (18 at 2e3 pores, 43-44 at
+  2e5), so its cost per pore is ~3x higher at 2e5 pores than at 2e3 (benchmarks/results/flow.md, runs G and J).
 """
 from __future__ import annotations
 
@@ -23,7 +26,7 @@ import scipy.sparse.linalg as spla
 
 from .errors import InstabilityError
 
-__all__ = ["nested_dissection", "LUSolve", "CholeskySolve", "ND_MIN_PORES", "ND_LEAF"]
+__all__ = ["nested_dissection", "LUSolve", "ND_MIN_PORES", "ND_LEAF"]
 
 ND_MIN_PORES = 40000     # "auto": nested dissection from this many pores on (MMD below: less fill there)
 ND_LEAF = 1024           # nested-dissection parts of at most this many pores are ordered by MMD
@@ -385,31 +388,3 @@ class LUSolve:
         """out = A^{-1} r; returns r.out."""
         return _sn_solve(*self.L, *self.U, self.dinv, self.perm_r, self.perm_c, self.acc, r, self.w, out)
 
-
-class CholeskySolve:
-    """Callable x = A^{-1} r with a supernodal L D L^T factor of the throat-form system (``supernodal_cholesky``):
-    ``CholeskySolve(pattern, dg, off)``; ``refactor(dg, off)`` recomputes the values on the same pattern."""
-
-    def __init__(self, pattern, dg, off):
-        self.pattern = pattern
-        self._work = None
-        self.inv = pattern.inv
-        self.w = np.zeros(pattern.n)
-        self.acc = np.zeros(max(int(np.diff(pattern.sn).max()), 1))
-        self.nnz = 2 * pattern.nnz - pattern.n      # of L + D L^T, comparable with SuperLU's L + U
-        self.refactor(dg, off)
-
-    def refactor(self, dg, off):
-        from .supernodal_cholesky import factor_numeric, pack_unit_lower
-        self._work = factor_numeric(self.pattern, dg, off, self._work)
-        self.L, self.dinv = pack_unit_lower(self.pattern, self._work)
-
-    def __call__(self, r, out=None):
-        if out is None:
-            out = np.empty_like(r)
-        self.solve_dot(r, out)
-        return out
-
-    def solve_dot(self, r, out):
-        """out = A^{-1} r; returns r.out."""
-        return _ldl_solve(*self.L, self.dinv, self.inv, self.acc, r, self.w, out)

@@ -33,8 +33,9 @@ import numba
 import numpy as np
 
 from .errors import InstabilityError
+from .sparse_factor import _ldl_solve, _sn_partition
 
-__all__ = ["CholeskyPattern", "analyse", "factor_numeric", "pack_unit_lower"]
+__all__ = ["CholeskyPattern", "CholeskySolve", "analyse", "factor_numeric", "pack_unit_lower"]
 
 
 @numba.njit(cache=True)
@@ -114,32 +115,6 @@ def _row_patterns(n, up_ptr, up_lo, parent, mark, cnt, colptr, rows, fill):
 
 
 @numba.njit(cache=True)
-def _supernodes(P, I, sn):
-    """Column starts of the supernodes of a lower CSC with sorted rows, diagonal first: j+1 joins j's supernode when
-    the strict rows of j are j+1 followed by the strict rows of j+1.  Returns their count."""
-    n = P.shape[0] - 1
-    ns = 0
-    sn[0] = 0
-    for j in range(n - 1):
-        a0 = P[j] + 1
-        a1 = P[j + 1]
-        b0 = P[j + 1] + 1
-        b1 = P[j + 2]
-        same = (a1 - a0) == (b1 - b0) + 1 and a1 > a0 and I[a0] == j + 1
-        if same:
-            for k in range(b1 - b0):
-                if I[a0 + 1 + k] != I[b0 + k]:
-                    same = False
-                    break
-        if not same:
-            ns += 1
-            sn[ns] = j + 1
-    ns += 1
-    sn[ns] = n
-    return ns
-
-
-@numba.njit(cache=True)
 def _supernode_rows(P, I, sn, r_ptr, r_idx, b_ptr, snode_of):
     """Rows below each supernode (the strict rows of its last column), the offsets of its dense m x b panel
     (m = b + rows below) and the supernode of each column."""
@@ -212,7 +187,7 @@ def analyse(n, conns, pre) -> CholeskyPattern:
     rows = np.empty(colptr[n], np.int64)
     _row_patterns(n, up_ptr, up_lo, parent, work, cnt, colptr, rows, True)
     sn = np.empty(n + 1, np.int64)
-    ns = _supernodes(colptr, rows, sn)
+    ns = _sn_partition(colptr, rows, sn)
     sn = sn[:ns + 1].copy()
     nr = np.diff(colptr)[sn[1:] - 1] - 1
     r_ptr = np.empty(ns + 1, np.int64)
@@ -425,3 +400,31 @@ def pack_unit_lower(pat: CholeskyPattern, B):
     dinv = np.empty(pat.n)
     _pack(sn, r_ptr, pat.b_ptr, B, tri_ptr, tri, rv_ptr, rv, dinv)
     return (sn, tri_ptr, tri, r_ptr, pat.r_idx, rv_ptr, rv), dinv
+
+
+class CholeskySolve:
+    """Callable x = A^{-1} r with a supernodal L D L^T factor of the throat-form system (``supernodal_cholesky``):
+    ``CholeskySolve(pattern, dg, off)``; ``refactor(dg, off)`` recomputes the values on the same pattern."""
+
+    def __init__(self, pattern, dg, off):
+        self.pattern = pattern
+        self._work = None
+        self.inv = pattern.inv
+        self.w = np.zeros(pattern.n)
+        self.acc = np.zeros(max(int(np.diff(pattern.sn).max()), 1))
+        self.nnz = 2 * pattern.nnz - pattern.n      # of L + D L^T, comparable with SuperLU's L + U
+        self.refactor(dg, off)
+
+    def refactor(self, dg, off):
+        self._work = factor_numeric(self.pattern, dg, off, self._work)
+        self.L, self.dinv = pack_unit_lower(self.pattern, self._work)
+
+    def __call__(self, r, out=None):
+        if out is None:
+            out = np.empty_like(r)
+        self.solve_dot(r, out)
+        return out
+
+    def solve_dot(self, r, out):
+        """out = A^{-1} r; returns r.out."""
+        return _ldl_solve(*self.L, self.dinv, self.inv, self.acc, r, self.w, out)

@@ -8,8 +8,8 @@ from grainscale.errors import InstabilityError
 from grainscale.fluid_flow import FlowSolver, assemble_throats, csr_pattern
 from grainscale.pore_geometry import PoreGeometry
 from grainscale.pore_network import build_network, rsa_disks
-from grainscale.sparse_factor import CholeskySolve, nested_dissection
-from grainscale.supernodal_cholesky import analyse, factor_numeric, pack_unit_lower
+from grainscale.sparse_factor import nested_dissection
+from grainscale.supernodal_cholesky import CholeskySolve, analyse, factor_numeric, pack_unit_lower
 
 R = 1e-4
 KF = 2.2e9
