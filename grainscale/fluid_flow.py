@@ -62,7 +62,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import InstabilityError
-from .sparse_factor import ND_LEAF, ND_MIN_PORES, LUSolve, nested_dissection
+from .sparse_factor import ND_LEAF, ND_MIN_PORES, LUSolve, PackedSolve, nested_dissection
 from .supernodal_cholesky import CholeskySolve, analyse
 from .throat_system import (absmax, assemble_start, assemble_throats, axpy2_check, dot, extrapolate, fill_csr,
                             finish_step, matvec_dot, residual, xpby)
@@ -272,7 +272,7 @@ class FlowSolver:
     def _precond(self, r, out):
         if self.solver == "jacobi-pcg":
             np.divide(r, self.dg, out=out)
-        elif isinstance(self._fac, (LUSolve, CholeskySolve)):
+        elif isinstance(self._fac, PackedSolve):
             self._fac(r, out)
         else:
             out[:] = self._fac(r)
@@ -313,7 +313,7 @@ class FlowSolver:
 
     def _precond_dot(self, r, out):
         """out = M^{-1} r; returns r.out."""
-        if isinstance(self._fac, (LUSolve, CholeskySolve)):
+        if isinstance(self._fac, PackedSolve):
             return self._fac.solve_dot(r, out)
         self._precond(r, out)
         return dot(r, out)

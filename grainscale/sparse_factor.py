@@ -6,7 +6,7 @@
   MMD(A^T+A).  For a planar graph of n vertices the factor's fill is O(n log n) (Lipton, Rose & Tarjan 1979), as
   for a good global minimum-degree ordering, but at 2e5 pores it is computed ~10x faster, which is what makes
   refactoring affordable when the conductances change every step (benchmarks/results/flow.md).
-* the sweeps of ``supernodal_cholesky.CholeskySolve`` (the default preconditioner of ``FlowSolver``, ``_ldl_solve``):
+* the sweeps of ``supernodal_cholesky.CholeskySolve`` (the default preconditioner of ``FlowSolver``, ``_packed_solve``):
   forward with the unit L, backward with D L^T from the same packed L, so one factor is stored (half the bytes of
   L + U).
 * ``LUSolve``: the same with the L and U factors of a SuperLU object (``solver="lu-pcg"``), repacked.
@@ -26,7 +26,7 @@ import scipy.sparse.linalg as spla
 
 from .errors import InstabilityError
 
-__all__ = ["nested_dissection", "LUSolve", "ND_MIN_PORES", "ND_LEAF"]
+__all__ = ["nested_dissection", "PackedSolve", "LUSolve", "ND_MIN_PORES", "ND_LEAF"]
 
 ND_MIN_PORES = 40000     # "auto": nested dissection from this many pores on (MMD below: less fill there)
 ND_LEAF = 1024           # nested-dissection parts of at most this many pores are ordered by MMD
@@ -200,9 +200,10 @@ def _sn_forward(sn, tri_ptr, tri, r_ptr, r_idx, rv_ptr, rv, w):
 
 
 @numba.njit(cache=True)
-def _sn_backward(sn, tri_ptr, tri, r_ptr, r_idx, rv_ptr, rv, dinv, acc, w):
-    """Solve U x = w in place, U^T = D + M with M strictly lower packed by supernodes (gather form): from the
-    last column, w_j = (w_j - sum_{i>j} M_ij w_i) dinv_j."""
+def _sn_backward(sn, tri_ptr, tri, r_ptr, r_idx, rv_ptr, rv, dinv, acc, w, unit):
+    """Solve U x = w in place, M strictly lower packed by supernodes (gather form), from the last column:
+    ``unit`` False: U^T = D + M (SuperLU's U), x_j = (w_j - sum_{i>j} M_ij x_i) dinv_j;
+    ``unit`` True: U = D L^T with L = I + M (the Cholesky's L), x_j = w_j dinv_j - sum_{i>j} M_ij x_i."""
     ns = sn.shape[0] - 1
     for s in range(ns - 1, -1, -1):
         c0 = sn[s]
@@ -214,7 +215,7 @@ def _sn_backward(sn, tri_ptr, tri, r_ptr, r_idx, rv_ptr, rv, dinv, acc, w):
             a = 0.0
             for k in range(nr):
                 a += rv[v + k] * w[r_idx[r0 + k]]
-            w[c0] = (w[c0] - a) * dinv[c0]
+            w[c0] = w[c0] * dinv[c0] - a if unit else (w[c0] - a) * dinv[c0]
             continue
         for lc in range(b):
             acc[lc] = 0.0
@@ -229,70 +230,24 @@ def _sn_backward(sn, tri_ptr, tri, r_ptr, r_idx, rv_ptr, rv, dinv, acc, w):
             a = acc[lc]
             for lr in range(lc + 1, b):
                 a += tri[off + lr - lc - 1] * w[c0 + lr]
-            w[c0 + lc] = (w[c0 + lc] - a) * dinv[c0 + lc]
+            w[c0 + lc] = w[c0 + lc] * dinv[c0 + lc] - a if unit else (w[c0 + lc] - a) * dinv[c0 + lc]
 
 
 @numba.njit(cache=True)
-def _sn_backward_unit(sn, tri_ptr, tri, r_ptr, r_idx, rv_ptr, rv, dinv, acc, w):
-    """Solve D L^T x = w in place, L = I + M unit lower packed by supernodes (gather form): from the last column,
-    x_j = w_j dinv_j - sum_{i>j} M_ij x_i."""
-    ns = sn.shape[0] - 1
-    for s in range(ns - 1, -1, -1):
-        c0 = sn[s]
-        b = sn[s + 1] - c0
-        r0 = r_ptr[s]
-        nr = r_ptr[s + 1] - r0
-        v = rv_ptr[s]
-        if b == 1:
-            a = 0.0
-            for k in range(nr):
-                a += rv[v + k] * w[r_idx[r0 + k]]
-            w[c0] = w[c0] * dinv[c0] - a
-            continue
-        for lc in range(b):
-            acc[lc] = 0.0
-        for k in range(nr):
-            xr = w[r_idx[r0 + k]]
-            base = v + k * b
-            for lc in range(b):
-                acc[lc] += rv[base + lc] * xr
-        for lc in range(b - 1, -1, -1):
-            off = tri_ptr[s] + lc * (b - 1) - lc * (lc - 1) // 2
-            a = acc[lc]
-            for lr in range(lc + 1, b):
-                a += tri[off + lr - lc - 1] * w[c0 + lr]
-            w[c0 + lc] = w[c0 + lc] * dinv[c0 + lc] - a
-
-
-@numba.njit(cache=True)
-def _ldl_solve(l0, l1, l2, l3, l4, l5, l6, dinv, inv, acc, b, w, x):
-    """x = A^{-1} b from A[pre][:, pre] = L D L^T packed by supernodes (``supernodal_cholesky``; ``inv`` old ->
-    new): forward sweep with L, backward with D L^T; float32 factor, float64 accumulation.  Returns b.x."""
+def _packed_solve(l0, l1, l2, l3, l4, l5, l6, u0, u1, u2, u3, u4, u5, u6, dinv, unit, perm_in, perm_out, acc, b, w,
+                  x):
+    """x = A^{-1} b with a factor packed by supernodes: forward sweep with the unit lower L (l*), backward with U
+    through its transpose (u*; ``_sn_backward``: SuperLU's U^T = D + M, or the Cholesky's D L^T from L itself,
+    ``unit``); ``perm_in`` / ``perm_out`` (old -> new) the row and column permutations.  float32 factors, float64
+    accumulation.  Returns b.x (CG's r.z)."""
     n = b.shape[0]
     for i in range(n):
-        w[inv[i]] = b[i]
+        w[perm_in[i]] = b[i]
     _sn_forward(l0, l1, l2, l3, l4, l5, l6, w)
-    _sn_backward_unit(l0, l1, l2, l3, l4, l5, l6, dinv, acc, w)
+    _sn_backward(u0, u1, u2, u3, u4, u5, u6, dinv, acc, w, unit)
     s = 0.0
     for i in range(n):
-        xi = w[inv[i]]
-        x[i] = xi
-        s += b[i] * xi
-    return s
-
-
-@numba.njit(cache=True)
-def _sn_solve(l0, l1, l2, l3, l4, l5, l6, u0, u1, u2, u3, u4, u5, u6, dinv, perm_r, perm_c, acc, b, w, x):
-    """x = A^{-1} b from SuperLU factors ``Pr A Pc = L U`` packed by supernodes (``_pack_lower``): forward sweep
-    with L, backward with U (through U^T); float32 factors, float64 accumulation.  Returns b.x (CG's r.z)."""
-    n = b.shape[0]
-    for i in range(n):
-        w[perm_r[i]] = b[i]
-    _sn_forward(l0, l1, l2, l3, l4, l5, l6, w)
-    _sn_backward(u0, u1, u2, u3, u4, u5, u6, dinv, acc, w)
-    s = 0.0
-    for i in range(n):
-        xi = w[perm_c[i]]
+        xi = w[perm_out[i]]
         x[i] = xi
         s += b[i] * xi
     return s
@@ -347,7 +302,17 @@ def _pack_lower(P, I, X):
     return (sn, tri_ptr, tri, r_ptr, r_idx, rv_ptr, rv), diag
 
 
-class LUSolve:
+class PackedSolve:
+    """x = A^{-1} r with a packed factor: ``solve_dot(r, out)`` (returns r.out) in the subclass, and the call."""
+
+    def __call__(self, r, out=None):
+        if out is None:
+            out = np.empty_like(r)
+        self.solve_dot(r, out)
+        return out
+
+
+class LUSolve(PackedSolve):
     """Callable x = A^{-1} r with the factors of a SuperLU object in numba column sweeps.  With ``pre`` (a
     permutation new -> old) the factors are those of ``A[pre][:, pre]`` and the permutations are folded in."""
 
@@ -378,13 +343,8 @@ class LUSolve:
         self.w = np.zeros(n)
         self.nnz = L.nnz + U.nnz
 
-    def __call__(self, r, out=None):
-        if out is None:
-            out = np.empty_like(r)
-        self.solve_dot(r, out)
-        return out
-
     def solve_dot(self, r, out):
         """out = A^{-1} r; returns r.out."""
-        return _sn_solve(*self.L, *self.U, self.dinv, self.perm_r, self.perm_c, self.acc, r, self.w, out)
+        return _packed_solve(*self.L, *self.U, self.dinv, False, self.perm_r, self.perm_c, self.acc, r, self.w,
+                             out)
 

@@ -33,7 +33,7 @@ import numba
 import numpy as np
 
 from .errors import InstabilityError
-from .sparse_factor import _ldl_solve, _sn_partition
+from .sparse_factor import PackedSolve, _packed_solve, _sn_partition
 
 __all__ = ["CholeskyPattern", "CholeskySolve", "analyse", "factor_numeric", "pack_unit_lower"]
 
@@ -402,7 +402,7 @@ def pack_unit_lower(pat: CholeskyPattern, B):
     return (sn, tri_ptr, tri, r_ptr, pat.r_idx, rv_ptr, rv), dinv
 
 
-class CholeskySolve:
+class CholeskySolve(PackedSolve):
     """Callable x = A^{-1} r with a supernodal L D L^T factor of the throat-form system (``supernodal_cholesky``):
     ``CholeskySolve(pattern, dg, off)``; ``refactor(dg, off)`` recomputes the values on the same pattern."""
 
@@ -419,12 +419,6 @@ class CholeskySolve:
         self._work = factor_numeric(self.pattern, dg, off, self._work)
         self.L, self.dinv = pack_unit_lower(self.pattern, self._work)
 
-    def __call__(self, r, out=None):
-        if out is None:
-            out = np.empty_like(r)
-        self.solve_dot(r, out)
-        return out
-
     def solve_dot(self, r, out):
         """out = A^{-1} r; returns r.out."""
-        return _ldl_solve(*self.L, self.dinv, self.inv, self.acc, r, self.w, out)
+        return _packed_solve(*self.L, *self.L, self.dinv, True, self.inv, self.inv, self.acc, r, self.w, out)

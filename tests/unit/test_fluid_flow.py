@@ -228,9 +228,10 @@ def test_nested_dissection_ordering_solves_the_same_system(monkeypatch, solver):
 @pytest.mark.parametrize("solver", ["cholesky-pcg", "lu-pcg"])
 def test_supernodal_sweeps_match_superlu_solve(solver):
     # the packed (supernodal, float32) factor applied by the numba sweeps, the built-in Cholesky's or SuperLU's LU
-    # repacked, against scipy's float64 direct solve of the assembled pore system (both orderings).  float32 factor values: relative
-    # error ~1e-7 per entry, amplified by the conditioning of the nearly incompressible system; 1e-3 relative
-    # to max|x| is far below what CG needs from a preconditioner, and a packing error would give O(1)
+    # repacked, against scipy's float64 direct solve of the assembled pore system (both orderings).  float32
+    # factor values: relative error ~1e-7 per entry, amplified by the conditioning of the nearly incompressible
+    # system; 1e-3 relative to max|x| is far below what CG needs from a preconditioner, and a packing error would
+    # give O(1)
     import scipy.sparse.linalg as spla
 
     import grainscale.fluid_flow as ff

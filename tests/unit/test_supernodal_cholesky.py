@@ -16,9 +16,8 @@ KF = 2.2e9
 MU = 1e-3
 
 
-def _system(n_disks=300, seed=3, dt=1e-7):
-    """A pore network in a walled box (Hilbert-ordered pores) and its assembled throat-form system with the top
-    wall's pores drained, as FlowSolver.step assembles it: returns (conns, dg, off, xy)."""
+def _network(n_disks=300, seed=3):
+    """A pore network in a walled box (Hilbert-ordered pores, as FluidEffect builds it) with its geometry."""
     box = np.array([0, 50 * R, 0, 40 * R])
     pos, rad = rsa_disks(n_disks, box, R, seed=seed)
     net = build_network(pos, rad, walls=box, spatial_sort=True)
@@ -26,6 +25,13 @@ def _system(n_disks=300, seed=3, dt=1e-7):
     geo.update_positions(pos, wallpos=box)
     geo.update_areas()
     geo.update_conductances(MU)
+    return net, geo
+
+
+def _system(n_disks=300, seed=3, dt=1e-7):
+    """The assembled throat-form system of ``_network`` with the top wall's pores drained, as FlowSolver.step
+    assembles it: returns (conns, dg, off, xy)."""
+    net, geo = _network(n_disks, seed)
     n = net.n_pores
     fixed = np.zeros(n, dtype=np.bool_)
     fixed[net.wall_pores(3)] = True
@@ -152,13 +158,7 @@ def test_flow_solver_with_the_cholesky_factor_refactors_in_place():
     # FlowSolver("cholesky-pcg") analyses the pattern once and refactors on it: after a change of the drained set
     # (new factor) and of the conductances the pressures still match the SuperLU-preconditioned solver ("lu-pcg")
     # to the solver tolerance (max(atol 1e-3 Pa, rtol 1e-8 * 1e4 Pa) each: 1e-2 Pa)
-    box = np.array([0, 50 * R, 0, 40 * R])
-    pos, rad = rsa_disks(300, box, R, seed=3)
-    net = build_network(pos, rad, walls=box, spatial_sort=True)
-    geo = PoreGeometry(net, rad, w0=1e-7, v_floor=1e-4 * R * R)
-    geo.update_positions(pos, wallpos=box)
-    geo.update_areas()
-    geo.update_conductances(MU)
+    net, geo = _network()
     n = net.n_pores
     res = {}
     for solver in ("cholesky-pcg", "lu-pcg"):
