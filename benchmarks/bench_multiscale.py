@@ -1,6 +1,7 @@
 """Multiscale workflow benchmark: wall time of each stage of the default column (packing, parameters, continuum,
-grain scale) and the cross-check errors, for the exact (direct) and the lu-pcg grain-scale pressure solve
-(the baseline, run in the same process); plus the continuum's cost against its resolution.
+grain scale) and the cross-check errors, for the exact (direct), the SuperLU-preconditioned ("lu-pcg") and the
+default Cholesky-preconditioned ("cholesky-pcg") grain-scale pressure solves (run in the same process); plus the
+continuum's cost against its resolution.
 
     python benchmarks/bench_multiscale.py --grains 200 --repeats 2
 
@@ -57,21 +58,23 @@ def main():
 
     scene = resolve("multiscale", {"packing": {"grains": a.grains}})
     warm = resolve("multiscale", {"packing": {"grains": 40}, "multiscale": {"max_steps": 300}})
-    one(warm, mj, "direct")
-    one(warm, mj, "lu-pcg")
+    solvers = ("direct", "lu-pcg", "cholesky-pcg")
+    for solver in solvers:
+        one(warm, mj, solver)
     res = {}
-    for solver in ("direct", "lu-pcg"):
+    for solver in solvers:
         runs = [one(scene, mj, solver) for _ in range(a.repeats)]
         res[solver] = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
         res[solver]["spread_settlement_err"] = float(np.ptp([r["settlement_err"] for r in runs]))
     print(f"multiscale column, {a.grains} grains, median of {a.repeats}")
-    print(f"{'solver':8s} {'packing s':>10s} {'param s':>8s} {'contin s':>9s} {'grain s':>8s} {'settle err':>11s} "
+    print(f"{'solver':12s} {'packing s':>10s} {'param s':>8s} {'contin s':>9s} {'grain s':>8s} {'settle err':>11s} "
           f"{'press err':>10s}")
     for s, r in res.items():
-        print(f"{s:8s} {r['packing_s']:10.2f} {r['parameters_s']:8.2f} {r['continuum_s']:9.2f} "
+        print(f"{s:12s} {r['packing_s']:10.2f} {r['parameters_s']:8.2f} {r['continuum_s']:9.2f} "
               f"{r['grainscale_s']:8.2f} {r['settlement_err']:11.4f} {r['pressure_err']:10.4f}")
     ratio = res["direct"]["grainscale_s"] / res["lu-pcg"]["grainscale_s"]
-    print(f"grain-scale time direct / lu-pcg: {ratio:.2f}")
+    ratio_c = res["direct"]["grainscale_s"] / res["cholesky-pcg"]["grainscale_s"]
+    print(f"grain-scale time direct / lu-pcg: {ratio:.2f}, direct / cholesky-pcg: {ratio_c:.2f}")
     # continuum resolution: error of the continuum settlement vs the finest, against its cost
     pk, m, cfg = scene["packing"], scene["multiscale"], scene["continuum"]
     pst = mj.make_packing(pk, 0, mj._preload_pa(m))
@@ -90,6 +93,7 @@ def main():
         rows.append({"ny": ny, "wall_s": t, "settlement_dev": e})
         print(f"{ny:4d} {t:8.3f} {e:30.2e}")
     print(json.dumps({"grains": a.grains, "repeats": a.repeats, "stages": res, "direct_over_lupcg": ratio,
+                      "direct_over_choleskypcg": ratio_c,
                       "continuum_ny": rows}))
 
 
