@@ -73,7 +73,10 @@ __all__ = ["FlowSolver", "SOLVERS", "ORDERINGS", "csr_pattern", "nested_dissecti
 
 SOLVERS = ("cholesky-pcg", "lu-pcg", "cholmod-pcg", "jacobi-pcg", "direct")
 ORDERINGS = ("auto", "mmd", "nd")
-CHOLESKY_PRICE_ITERS = 7.0     # a "cholesky-pcg" factorisation at 2e3 pores, in CG iterations (refactor_price_iters)
+# the price of a factorisation in CG iterations (refactor_price_iters): with nested dissection, and with MMD at
+# 2e3 pores (times sqrt(n / 2000) above)
+CHOLESKY_PRICE_ITERS = (12.0, 7.0)
+SUPERLU_PRICE_ITERS = (40.0, 40.0)
 
 
 def csr_pattern(n, conns):
@@ -264,10 +267,13 @@ class FlowSolver:
         Depends on the solver, size and ordering only, so the refactoring schedule is the same on every run."""
         if self._price is not None:
             return self._price
-        base = CHOLESKY_PRICE_ITERS if self.solver == "cholesky-pcg" else 40.0
+        if self.solver == "cholesky-pcg":
+            nd, mmd = CHOLESKY_PRICE_ITERS
+        else:
+            nd, mmd = SUPERLU_PRICE_ITERS
         if self.ordering == "nd":
-            return base * (12.0 / 7.0 if self.solver == "cholesky-pcg" else 1.0)
-        return base * max(1.0, (self.n / 2000.0) ** 0.5)
+            return nd
+        return mmd * max(1.0, (self.n / 2000.0) ** 0.5)
 
     def _precond(self, r, out):
         if self.solver == "jacobi-pcg":

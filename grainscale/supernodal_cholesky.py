@@ -387,17 +387,21 @@ def factor_numeric(pat: CholeskyPattern, dg, off, work=None):
     return B
 
 
-def pack_unit_lower(pat: CholeskyPattern, B):
-    """(packed L for the sweeps: sn, tri_ptr, tri, r_ptr, r_idx, rv_ptr, rv), D^{-1}."""
-    sn, r_ptr = pat.sn, pat.r_ptr
-    w = np.diff(sn)
-    nr = np.diff(r_ptr)
-    ns = pat.n_supernodes
-    tri_ptr = np.empty(ns + 1, np.int64)
-    rv_ptr = np.empty(ns + 1, np.int64)
-    tri = np.empty(int((w * (w - 1) // 2).sum()), np.float32)
-    rv = np.empty(int((w * nr).sum()), np.float32)
-    dinv = np.empty(pat.n)
+def pack_unit_lower(pat: CholeskyPattern, B, out=None):
+    """(packed L for the sweeps: sn, tri_ptr, tri, r_ptr, r_idx, rv_ptr, rv), D^{-1}; ``out``: an earlier result on
+    the same pattern whose arrays are refilled."""
+    if out is not None:
+        (sn, tri_ptr, tri, r_ptr, r_idx, rv_ptr, rv), dinv = out
+    else:
+        sn, r_ptr = pat.sn, pat.r_ptr
+        w = np.diff(sn)
+        nr = np.diff(r_ptr)
+        ns = pat.n_supernodes
+        tri_ptr = np.empty(ns + 1, np.int64)
+        rv_ptr = np.empty(ns + 1, np.int64)
+        tri = np.empty(int((w * (w - 1) // 2).sum()), np.float32)
+        rv = np.empty(int((w * nr).sum()), np.float32)
+        dinv = np.empty(pat.n)
     _pack(sn, r_ptr, pat.b_ptr, B, tri_ptr, tri, rv_ptr, rv, dinv)
     return (sn, tri_ptr, tri, r_ptr, pat.r_idx, rv_ptr, rv), dinv
 
@@ -409,6 +413,7 @@ class CholeskySolve(PackedSolve):
     def __init__(self, pattern, dg, off):
         self.pattern = pattern
         self._work = None
+        self.L = self.dinv = None
         self.inv = pattern.inv
         self.w = np.zeros(pattern.n)
         self.acc = np.zeros(max(int(np.diff(pattern.sn).max()), 1))
@@ -417,7 +422,8 @@ class CholeskySolve(PackedSolve):
 
     def refactor(self, dg, off):
         self._work = factor_numeric(self.pattern, dg, off, self._work)
-        self.L, self.dinv = pack_unit_lower(self.pattern, self._work)
+        self.L, self.dinv = pack_unit_lower(self.pattern, self._work,
+                                            None if self.L is None else (self.L, self.dinv))
 
     def solve_dot(self, r, out):
         """out = A^{-1} r; returns r.out."""
