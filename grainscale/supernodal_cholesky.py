@@ -17,13 +17,17 @@ Linear Systems*, ch. 4):
   dense row-major panel, every earlier supernode d whose rows reach s's columns subtracts L_d[rows >= s] L_d[rows
   in s]^T (d is found by a linked list keyed on its next row, so each update is visited once), and the panel is
   factored densely by rows (contiguous dot products).  Values are float64; the flops are those of the exact factor
-  (~0.6 G multiply-adds at 2e5 pores, >90 % of them in supernodes at least 8 columns wide, the separators).
+  (0.30 G multiply-adds at 2e5 pores, 72 % of them in the updates between supernodes and >90 % in supernodes at
+  least 8 columns wide, the separators).  The updates run in numba loops, two rows by two columns per pass: BLAS
+  (``np.dot``) was faster with one thread (0.16 s) but cost 0.31 s of CPU with OpenBLAS's default two (spinning
+  threads), and the loops need no thread settings and give the same result on every machine.
 * **packing for the sweeps** (``pack_unit_lower``): L's values divided by their column's diagonal, in float32, in
   the supernodal layout the sweeps of ``sparse_factor`` read, and D^{-1} in float64.  Both sweeps read the same
   L (U = D L^T is not stored): half the bytes of keeping L and U as SuperLU does.
 
-Measured at 2e5 pores (benchmarks/results/flow.md, run J): numeric factor + packing ~0.2 s where SuperLU's LU and
-the repacking of its L and U took 0.6-0.85 s.
+Measured (benchmarks/results/flow.md, runs J): a refactorisation (numeric factor + packing) takes 0.21-0.23 s of CPU
+at 2e5 pores, 21 ms at 2e4 and 0.77 ms at 2e3, where SuperLU's LU and the repacking of its L and U took 0.65-0.95 s,
+100 ms and 5.2 ms.
 """
 from __future__ import annotations
 
