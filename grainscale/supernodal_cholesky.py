@@ -92,29 +92,25 @@ def _etree(n, up_ptr, up_lo, parent, anc):
 
 
 @numba.njit(cache=True)
-def _row_patterns(n, up_ptr, up_lo, parent, mark, cnt, colptr, rows, fill):
-    """Row k of L is the union of the tree paths from each entry A[k, i] (i < k) up to k (its reach).  Counting
-    pass (``fill`` False: column counts into ``cnt``) or filling pass (rows of each column, appended in increasing
-    row order so they come out sorted with the diagonal first)."""
+def _row_patterns(n, up_ptr, up_lo, parent, mark, nxt, rows, fill):
+    """Row k of L is the union of the tree paths from each entry A[k, i] (i < k) up to k (its reach).  Each visit
+    of column j from row k advances ``nxt[j]``: from zero, the counting pass (``fill`` False) leaves the column
+    counts there; from the column starts, the filling pass also writes k at ``rows[nxt[j]]`` (rows of each column
+    in increasing order, so they come out sorted with the diagonal first)."""
     for k in range(n):
         mark[k] = -1
-    nxt = colptr[:n].copy() if fill else colptr[:1].copy()
     for k in range(n):
         mark[k] = k
         if fill:
             rows[nxt[k]] = k
-            nxt[k] += 1
-        else:
-            cnt[k] += 1
+        nxt[k] += 1
         for e in range(up_ptr[k], up_ptr[k + 1]):
             i = up_lo[e]
             while mark[i] != k:
                 mark[i] = k
                 if fill:
                     rows[nxt[i]] = k
-                    nxt[i] += 1
-                else:
-                    cnt[i] += 1
+                nxt[i] += 1
                 i = parent[i]
 
 
@@ -185,11 +181,11 @@ def analyse(n, conns, pre) -> CholeskyPattern:
     work = np.empty(n, np.int64)
     _etree(n, up_ptr, up_lo, parent, work)
     cnt = np.zeros(n, np.int64)
+    _row_patterns(n, up_ptr, up_lo, parent, work, cnt, cnt[:0], False)
     colptr = np.zeros(n + 1, np.int64)
-    _row_patterns(n, up_ptr, up_lo, parent, work, cnt, colptr, colptr[:0], False)
     np.cumsum(cnt, out=colptr[1:])
     rows = np.empty(colptr[n], np.int64)
-    _row_patterns(n, up_ptr, up_lo, parent, work, cnt, colptr, rows, True)
+    _row_patterns(n, up_ptr, up_lo, parent, work, colptr[:n].copy(), rows, True)
     sn = np.empty(n + 1, np.int64)
     ns = _sn_partition(colptr, rows, sn)
     sn = sn[:ns + 1].copy()
