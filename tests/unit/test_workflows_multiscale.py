@@ -250,3 +250,24 @@ def test_layer_moduli_recover_a_piecewise_linear_column():
     # too many layers for the grains: a clear error naming the scene key
     with pytest.raises(ValueError, match="stiffness_layers"):
         mc.layer_moduli(y[:5], uy[:5], 0.01, -u_e[-1], 2e4, 50, 1e-6)
+
+
+def test_rve_parameters_feed_one_modulus_and_record_what_they_feed():
+    # A column whose four layer moduli differ (as measured on its own grains) fed with parameters = "rve": the
+    # continuum must run on the RVE's single constrained modulus only.  Theory: the drained uniaxial-strain
+    # settlement of a homogeneous column is q H_box / E_oed; at t = 20 Tc the consolidation is complete to
+    # exp(-pi^2/4 * 20) ~ 1e-22, so the FE settlement (P2 displacements, exact for a linear field) must match
+    # to the solver's round-off; 1e-6 leaves room for the time scheme's last step only.
+    par = dict(E_oed_pa=5e6, permeability_m2=1e-12, porosity=0.2, M_pa=1.1e10, alpha=1.0, volume_coupling=0.8,
+               H_m=0.009, H_box_m=0.01, W_m=0.004, dt_s=1e-7, viscosity_pa_s=1e-3, stiffness_layers=4.0,
+               **{f"E_layer{i}_pa": e for i, e in enumerate((3e6, 6e6, 6e6, 4e6))})
+    rve = {"constrained_pa": 7e6, "k_m2": 2e-12}
+    used = mj.feed(par, rve, "rve")
+    assert not any(k.startswith("E_layer") for k in used)
+    assert used["E_oed_pa"] == 7e6 and used["permeability_m2"] == 2e-12 and used["stiffness_layers"] == 1.0
+    assert mj.feed(par, rve, "column") is par          # the column's own parameters pass through untouched
+    cfg = {"ny": 8, "nx": 1, "cap_cells": 1, "cap_permeability_factor": 100.0, "scheme": "bdf2", "growth": 1.5}
+    Tc = mc.derived(used)["Tc_s"]
+    _, sol, settle, s_final = mc.continuum_column(used, 2e4, cfg, times=np.array([0.0, 0.1 * Tc, 20 * Tc]))
+    assert s_final == pytest.approx(2e4 * 0.01 / 7e6, rel=1e-12)
+    assert settle[-1] == pytest.approx(s_final, rel=1e-6)

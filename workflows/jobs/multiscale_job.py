@@ -218,9 +218,14 @@ def stage_rve(ctx):
 
 
 def feed(par: dict, rve: dict, which: str) -> dict:
-    """The parameters the continuum runs on: the column's, or the RVE's constrained modulus and k_yy."""
+    """The parameters the continuum runs on: the column's, or the RVE's constrained modulus and k_yy.
+
+    With ``"rve"`` the continuum gets one modulus for the whole column (the RVE's ``K + G``): the column's layer
+    moduli are dropped, so that what is fed is exactly what ``/multiscale/used`` records."""
     if which == "rve":
-        return dict(par, E_oed_pa=rve["constrained_pa"], permeability_m2=rve["k_m2"])
+        used = {k: v for k, v in par.items() if not (k.startswith("E_layer") and k.endswith("_pa"))}
+        used.update(E_oed_pa=rve["constrained_pa"], permeability_m2=rve["k_m2"], stiffness_layers=1.0)
+        return used
     return par
 
 
