@@ -9,6 +9,10 @@ report, Subtask 4.1, Figures 4-7).  Each builds a compacted packing (random plac
   storage) fed then drained through the bottom wall in volume steps;
   each plateau ``dp = M dVf / V`` with ``M = Kf / phi`` (rigid grains, fixed walls: the pore volume is fixed), and
   the outflow returns the sample to its start.  Checks: plateaus within 2 %, return within 1 % of the peak.
+  With ``[inflow_outflow] grains_free = true`` (the shipped scene) the grains are free and the top wall holds a
+  constant total stress: ``dp = dVf / (S V)``, ``S = phi / Kf + b / E_oed`` (``fluid_free``), the sample brought
+  to rest before sealing (``fluid_start``); checks ``plateau_storage`` (plateaus and return, the scene's
+  tolerance) and ``sealed_drift`` (the sealed sample at rest over the test's duration, <= 1e-3 of the plateaus).
 * ``uniaxial-pressurization``: grains held fixed, pressure stepped on the x_min face; width-averaged p(x, t)
   against the 1D diffusion series ``p/p1 = 1 - sum 4/((2n+1) pi) sin((2n+1) pi x/(2L)) exp(-(2n+1)^2 pi^2 D t/(4L^2))``
   (sealed far end), ``D = k M / mu`` with k from a steady Darcy solve on the same network and ``M = Kf / phi``.
@@ -30,6 +34,10 @@ report, Subtask 4.1, Figures 4-7).  Each builds a compacted packing (random plac
   reported (``p_curve_err``), and the step-load references too (``analytic_step``, ``p_analytic_step``,
   ``err_step``).
 
+Every packing is compacted with its result checked (``fluid_start.compacted_packing``: a compaction that does not
+jam is a scene error), and a consolidation whose step budget cannot reach ``t_end_tc`` is refused before it runs
+(``check_step_budget``).
+
 The coupled runs take their local damping relative to the neighbours' mean velocity (``[fluid]
 damping_reference``, set by ``add_fluid``): PFC's rule holds part of the load against a creeping column.
 """
@@ -45,15 +53,17 @@ from workflows.jobs.consolidation_reference import (diffusion_1d, load_history, 
 from workflows.jobs.fluid_setup import (FLUID, PACKING, PRESSURE_INTERVAL_LIMIT, add_fluid, dense_packing,
                                         drained_oedometric_modulus, fix_walls_and_rest, load_top,
                                         network_permeability, overconsolidate, relax_to_rest)
+from workflows.jobs.fluid_free import run_inflow_outflow_free
+from workflows.jobs.fluid_start import compacted_packing
 from workflows.report import pyplot, report_checks
-from workflows.schema import Key, Section
+from workflows.schema import Key, SceneError, Section
 
 log = logging.getLogger(__name__)
 
 # the building blocks and references live in fluid_setup and consolidation_reference; re-exported here for the
 # scripts that import them from this module
 __all__ = ["JOBS", "run_isochoric", "run_inflow_outflow", "run_uniaxial", "run_consolidation", "ISO", "INOUT",
-           "UNI", "CONS", "FLUID", "PACKING", "PRESSURE_INTERVAL_LIMIT", "add_fluid", "dense_packing",
+           "UNI", "CONS", "run_inflow_outflow_free", "FLUID", "PACKING", "PRESSURE_INTERVAL_LIMIT", "add_fluid", "dense_packing",
            "drained_oedometric_modulus", "fix_walls_and_rest", "load_top", "network_permeability", "overconsolidate",
            "relax_to_rest", "diffusion_1d", "load_history", "terzaghi_degree", "terzaghi_history", "terzaghi_pressure"]
 
@@ -68,6 +78,10 @@ INOUT = Section("inflow_outflow", [
     Key("injection_steps", "int", 400, "DEM steps over which each volume is injected", lo=1),
     Key("rest_steps", "int", 600, "DEM steps of each plateau", lo=1),
     Key("tolerance", "float", 0.02, "relative tolerance of the plateaus", lo=0.0),
+    Key("grains_free", "bool", False, "free grains, top wall at constant stress (plateau dp = dVf / (S V), "
+        "S = phi / Kf + b / E_oed); false: grains held (rigid skeleton, dp = Kf dVf / Vp)"),
+    Key("preload_pa", "float", 3e4, "free grains: preload above the compaction stress before the test (the "
+        "test then runs on an unloading/reloading branch)", unit="Pa", lo=0.0),
 ])
 UNI = Section("uniaxial", [
     Key("pressure_pa", "float", 1e4, "pressure step on the x_min face", unit="Pa"),
@@ -89,7 +103,7 @@ CONS = Section("consolidation", [
 
 # ---------------------------------------------------------------------------------------------- the four runs
 def run_isochoric(packing: dict, fluid: dict, stages_pa, steps_per_stage, seed=0):
-    sim = dense_packing(**packing, seed=seed)
+    sim = compacted_packing(packing, seed=seed)
     wl = sim.boundary
     sim.step(200)
     s0 = wl.stress().copy()
@@ -116,7 +130,7 @@ def run_isochoric(packing: dict, fluid: dict, stages_pa, steps_per_stage, seed=0
 
 def run_inflow_outflow(packing: dict, fluid: dict, volume_steps, injection_steps, rest_steps, seed=0,
                        rigid=True):
-    sim = dense_packing(**packing, seed=seed)
+    sim = compacted_packing(packing, seed=seed)
     if rigid:
         # a rigid skeleton (grains held): the pore volume is fixed, so the storage is exactly phi / Kf
         sim.grains.fixed[:] = True
@@ -166,7 +180,7 @@ def run_inflow_outflow(packing: dict, fluid: dict, volume_steps, injection_steps
 
 
 def run_uniaxial(packing: dict, fluid: dict, pressure_pa, t_end_tc, n_steps, seed=0):
-    sim = dense_packing(**packing, seed=seed)
+    sim = compacted_packing(packing, seed=seed)
     sim.grains.fixed[:] = True
     sim.grains.vel[:] = 0.0
     fl = add_fluid(sim, fluid, boundary={"x_min": "drained"}, drained_pressure={"x_min": 0.0})
@@ -205,7 +219,7 @@ def run_uniaxial(packing: dict, fluid: dict, pressure_pa, t_end_tc, n_steps, see
 
 
 def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, seed=0, preload_ratio=1.5):
-    sim = dense_packing(**packing, seed=seed)
+    sim = compacted_packing(packing, seed=seed)
     wl = sim.boundary
     base = packing["compaction_stress_pa"]
     overconsolidate(sim, base, base + preload_ratio * load_pa)
@@ -230,6 +244,7 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
     y0 = wl.pos[3]
     y_deep = wl.pos[2] + 0.15 * H
     rec = {"t": [], "settle": [], "p_deep": [], "sigma_total": [], "pore_area": [], "box_area": []}
+    check_step_budget(t_end_tc, Tc, sim.dt, max_steps, k, fluid)
     n = min(max_steps, int(math.ceil(t_end_tc * Tc / sim.dt)))
     every = max(1, n // 400)
     top_load = np.zeros(n)          # the load the wall applied, every step
@@ -285,6 +300,24 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
                 preload_ratio=preload_ratio, tv_early_end=float(Tv[early].max()) if early.any() else 0.0)
 
 
+def check_step_budget(t_end_tc, Tc, dt, max_steps, k, fluid):
+    """Refuse a consolidation whose step budget cannot reach ``t_end_tc``: ``max_steps`` DEM steps of ``dt`` cover
+    Tv = max_steps dt / Tc only.  (Run anyway, the column would stop far before any Terzaghi comparison window
+    and the checks would have no samples; that is a budget, not an instability.)"""
+    tv_reach = max_steps * dt / Tc
+    if tv_reach >= t_end_tc:
+        return
+    need = int(math.ceil(t_end_tc * Tc / dt))
+    w0 = fluid.get("residual_aperture_m", 0.0)
+    raise SceneError("[consolidation] max_steps", max_steps, message=(
+        f"step budget too small: [consolidation] max_steps = {max_steps} DEM steps of {dt:.3g} s reach only Tv = "
+        f"{tv_reach:.3g} of [consolidation] t_end_tc = {t_end_tc:g} (consolidation time H^2 / c = {Tc:.3g} s, "
+        f"network permeability k = {k:.3g} m^2 from [fluid] residual_aperture_m = {w0:g} m); the run would "
+        f"not be unstable, only unfinished.  Raise max_steps to >= {need} (the run then takes that many steps), "
+        f"or lower t_end_tc, or raise [fluid] residual_aperture_m (k grows steeply with the aperture: the shipped "
+        f"scene's 1e-5 m gives Tc ~ 2e4 steps)"))
+
+
 def _store_run(ctx, name, out, checks):
     store = ctx.results
     for k, v in out.items():
@@ -309,6 +342,8 @@ def _run_iso(ctx):
 def _run_inout(ctx):
     s = ctx.scene
     c = s.get("inflow_outflow", INOUT.defaults())
+    if c.get("grains_free", False):
+        return _run_inout_free(ctx, c)
     out = run_inflow_outflow(s["packing"], s["fluid"], c["volume_steps"], c["injection_steps"], c["rest_steps"],
                              seed=ctx.seed)
     pl, ex = out["plateaus"], out["expected"]
@@ -319,6 +354,32 @@ def _run_inout(ctx):
     _store_run(ctx, "inflow_outflow", out, [
         ("inflow_plateaus_rel", err, c["tolerance"], err <= c["tolerance"], "plateau mean p vs M dVf / V"),
         ("outflow_return_rel", ret, 0.01, ret <= 0.01, "final pressure / peak plateau")])
+
+
+def _run_inout_free(ctx, c):
+    s = ctx.scene
+    out = run_inflow_outflow_free(s["packing"], s["fluid"], c["volume_steps"], c["injection_steps"],
+                                  c["rest_steps"], seed=ctx.seed, preload_pa=c["preload_pa"])
+    pl, ex = out["plateaus"], out["expected"]
+    peak = float(np.abs(ex).max())
+    nz = np.abs(ex) > 1e-9 * peak
+    err = float(np.max(np.abs(pl[nz] - ex[nz]) / np.abs(ex[nz]))) if nz.any() else 0.0
+    # the return: the last plateau, 0 after equal volumes in and out, as a fraction of the peak plateau
+    ret = float(abs(pl[-1]) / peak) if not nz[-1] else 0.0
+    store_err = max(err, ret)
+    tol = c["tolerance"]
+    _store_run(ctx, "inflow_outflow", out, [
+        ("plateau_storage", store_err, tol, store_err <= tol,
+         f"plateaus vs dVf / (S V), S = phi/Kf + b/E_oed from the drained path (worst {err:.4f}), and the return "
+         f"to 0 ({ret:.4f} of the peak); E_oed = {out['E_oed']:.4g} Pa, b = {out['b']:.4f}"),
+        ("inflow_plateaus_rel", err, tol, err <= tol, "plateau mean p vs dVf / (S V) (free grains)"),
+        ("outflow_return_rel", ret, tol, ret <= tol, "final pressure / peak plateau (free grains)"),
+        ("sealed_drift", out["sealed_drift"], 1e-3, out["sealed_drift"] <= 1e-3,
+         f"sealed sample at rest over the test's duration: |drift| / {out['pressure_range']:.4g} Pa")])
+    ctx.results.attrs("/grainscale/fluid/inflow_outflow", grains_free=True)
+    ctx.results.attrs("/checks/sealed_drift", comparison="<=")
+    ctx.results.attrs("/checks/plateau_storage", comparison="<=")
+    ctx.results.flush()
 
 
 def _run_uni(ctx):

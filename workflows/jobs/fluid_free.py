@@ -1,0 +1,148 @@
+"""Free-grain (two-way coupled) variants of the sealed fluid tests, started at rest (``fluid_start``).
+
+``inflow-outflow`` with free grains: the sample is sealed except the fed base, the side walls and the base are
+fixed and the top wall is held at constant total stress (``Walls`` stress control at the stress the sample
+carries at sealing).  Fluid mass balance and the skeleton (alpha = 1 on the stress side: the top wall's total
+stress is constant, so the effective stress drops by the pore pressure) give the plateau
+
+    dp = dVf / (S V),   S = phi / Kf + b / E_oed,
+
+V the box area (2D: area per unit depth), dVf the injected volume, ``b = d(pore area) / d(box area)`` (the
+fluid expelled per unit volumetric strain; < 1 as the overlap lenses change, ``fluid_setup``) and E_oed the
+drained oedometric modulus of the constant-stress wall.  The skeleton is far softer than water here
+(b / E_oed ~ 2e-7 / Pa against phi / Kf ~ 1e-10 / Pa), so S is the skeleton's: a rigid-skeleton plateau
+``Kf dVf / Vp`` would be ~2000 x larger.  E_oed and b are measured on the sample's own drained response along
+the test's path: before sealing, the constant-stress wall is unloaded (dry) by each plateau's pressure
+(estimated from a first small drained step), and the secant storage of each stage,
+``s_k = (Vp_k - Vp_0) / (V p_k)``, gives the prediction ``p_k = dVf_k / (V (phi / Kf + s_k))``.  A DEM packing
+is not elastic (contacts slide), so a modulus from one step does not predict the others; the path replica
+does, to second order in the correction of the estimate.  The packing is preloaded first (``overconsolidate``,
+``preload_pa`` above the compaction stress) so that the test runs on an unloading/reloading branch: a packing
+unloaded from its virgin compaction state collapsed (on one of three 150-grain seeds the dry top wall moved in
+by 1.2 % under a 5 kPa unloading).
+"""
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from workflows.jobs.fluid_setup import add_fluid, overconsolidate
+from workflows.jobs.fluid_start import (compacted_packing, drained_modulus_wall, drained_path, equilibrate, pore_probe,
+                                        probe_area)
+
+log = logging.getLogger(__name__)
+
+__all__ = ["run_inflow_outflow_free", "hold_stress"]
+
+TOP = 3
+
+
+def hold_stress(sim, wall: int, target: float, n_steps: int, E_u: float, area_rate: float = 0.0,
+                reduction: float = 0.5, every: int = 10, cb=None):
+    """Hold ``wall`` at the total stress ``target`` on a sealed sample for ``n_steps``: its outward speed is
+    ``area_rate / L`` (feed-forward: the box area the injection needs, ``dVf / (S E_oed)`` per second) plus
+    ``reduction (sigma - target) H / (E_u dt)`` (closes the fraction ``reduction`` of the stress error per step
+    on the undrained stiffness ``E_u``).  Without the feed-forward a servo lags the injection by (undrained
+    pressure rise per step) / reduction: 66 kPa against 2.5 kPa plateaus on the 150-grain sample, enough to slide
+    contacts far beyond the test's path.  ``cb`` is called every ``every`` steps."""
+    wl = sim.boundary
+    sign = 1.0 if wall in (1, 3) else -1.0
+    wl.set_velocity(wall, 0.0)
+    for s in range(int(n_steps)):
+        L = wl.width if wall >= 2 else wl.height
+        H = wl.height if wall >= 2 else wl.width
+        err = float(wl.stress()[wall]) - target
+        v = area_rate / L + reduction * err * H / (E_u * sim.dt)
+        wl.vel[wall] = sign * float(np.clip(v, -wl.max_speed, wl.max_speed))
+        sim.step(1)
+        if cb is not None and (s + 1) % every == 0:
+            cb()
+
+
+def _predict(sim, fluid, volume_steps, vp, phi):
+    """Plateau pressures predicted from the sample's drained response along the test path (module docstring):
+    a first drained step of 2 % of the wall's stress gives E_oed, b and the plateau estimates, the path replica
+    the secant storage of each stage.  Restores ``sim``."""
+    from grainscale.integrate import LocalDamping
+
+    kf = float(fluid["bulk_modulus_pa"])
+    wl = sim.boundary
+    V = float(wl.area)
+    cum = np.cumsum(np.asarray(volume_steps, float) * vp)
+    state = sim.state_dict()
+    damping = sim.damping
+    sim.damping = LocalDamping(0.7, reference=fluid.get("damping_reference", "neighbours"))  # the test damping; the dry skeleton's damping (as in the drained step of dense_packing)
+    s_top = float(wl.stress()[TOP])
+    E0, b0 = drained_modulus_wall(sim, TOP, -0.02 * s_top)
+    sim.load_state_dict(state)
+    sim._forces_valid = False
+    S0 = phi / kf + b0 / E0
+    p_est = cum / (V * S0)
+    nz = np.abs(p_est) > 1e-9 * np.abs(p_est).max()
+    areas, pores, a0, vp0 = drained_path(sim, TOP, -p_est)
+    sim.load_state_dict(state)
+    sim._forces_valid = False
+    sim.damping = damping
+    s = np.where(nz, (pores - vp0) / (V * np.where(nz, p_est, 1.0)), b0 / E0)
+    strain = (a0 - areas) / a0
+    E_k = np.where(nz, -p_est / np.where(nz, strain, 1.0), E0)
+    b_k = np.where(nz, (pores - vp0) / np.where(nz, areas - a0, 1.0), b0)
+    pred = np.where(nz, cum / (V * (phi / kf + s)), 0.0)
+    return dict(expected=pred, expected_single_step=cum / (V * S0), E_oed=E0, b=b0, E_oed_stages=E_k, b_stages=b_k,
+                storage=S0, storage_stages=phi / kf + s, expected_rigid=kf * cum / vp)
+
+
+def run_inflow_outflow_free(packing: dict, fluid: dict, volume_steps, injection_steps, rest_steps, seed=0,
+                            preload_pa=3e4):
+    """``inflow-outflow`` with free grains and the top wall at constant stress (module docstring)."""
+    from grainscale.integrate import LocalDamping
+
+    kf = float(fluid["bulk_modulus_pa"])
+    sim = compacted_packing(packing, seed=seed)
+    base = float(packing["compaction_stress_pa"])
+    overconsolidate(sim, base, base + preload_pa)
+    wl = sim.boundary
+    sim.damping = LocalDamping(0.7)
+    first = equilibrate(sim, kf, 1e-3 * base)          # fixed walls; the bound is set again below
+    vp = probe_area(pore_probe(sim))
+    phi = vp / float(wl.area)
+    pred = _predict(sim, fluid, volume_steps, vp, phi)
+    p_range = float(np.abs(pred["expected"]).max())
+    wl.set_stress_control(TOP, float(wl.stress()[TOP]))
+    rest = equilibrate(sim, kf, p_range, damping_reference=fluid.get("damping_reference", "neighbours"))
+    rest.steps += first.steps
+    fl = add_fluid(sim, fluid, boundary={"y_min": "fed"})
+    E_u = pred["E_oed"] + pred["b"] * kf / phi
+    s_top = float(wl.stress()[TOP])
+    n_test = len(volume_steps) * (int(injection_steps) + int(rest_steps))
+    p_hold = fl.mean_pressure()
+    hold_stress(sim, TOP, s_top, n_test, E_u)
+    drift = abs(fl.mean_pressure() - p_hold) / p_range
+    rate = {"q": 0.0}
+    fl.fed_flux["y_min"] = lambda t: rate["q"]
+    pos0 = sim.grains.pos.copy()
+    rec = {"t": [], "p_mean": [], "top_stress": [], "box_area": [], "injected": []}
+    t0, p_start = sim.time, fl.mean_pressure()
+
+    def record():
+        rec["t"].append(sim.time - t0)
+        rec["p_mean"].append(fl.mean_pressure() - p_start)
+        rec["top_stress"].append(float(wl.stress()[TOP]))
+        rec["box_area"].append(float(wl.area))
+        rec["injected"].append(fl.source_volume)
+
+    record()
+    plateaus = []
+    for dv in volume_steps:
+        rate["q"] = dv * vp / (injection_steps * sim.dt)
+        hold_stress(sim, TOP, s_top, injection_steps, E_u, rate["q"] / (pred["storage"] * pred["E_oed"]),
+                    cb=record)
+        rate["q"] = 0.0
+        hold_stress(sim, TOP, s_top, rest_steps, E_u, cb=record)
+        plateaus.append(fl.mean_pressure() - p_start)
+    rec = {k: np.asarray(v) for k, v in rec.items()}
+    moved = float(np.sqrt(((sim.grains.pos - pos0) ** 2).sum(1)).max())
+    rec.update(pred, plateaus=np.asarray(plateaus), phi=phi, sealed_drift=drift, pressure_range=p_range,
+               max_grain_displacement_m=moved, grains_free=True, **rest.attrs())
+    return rec
