@@ -6,9 +6,14 @@ Public API::
                            RigidPlate, solve, Solution, analytic)
     mat = BiotMaterial.from_moduli(K=..., G=..., alpha=..., M=..., permeability=..., viscosity=...)  # K = K2D in 2D
     mesh = meshes.column(height, width=..., nx=..., ny=...)
-    problem = BiotProblem(mesh, {"all": mat}, [Displacement("bottom", "all", 0.0), Traction("top", normal=-q),
-                                               Drained("top")])
-    sol = solve(problem, times)          # sol.pressure (nt, np), sol.displacement (nt, np, dim), sol.stats
+    # Terzaghi's column: fixed base, lateral rollers (no horizontal displacement: a laterally confined, 1D
+    # column; without them the column bulges and its pressure is not Terzaghi's), loaded and drained at the top
+    bcs = [Displacement("bottom", "all", 0.0), Displacement("left", 0, 0.0), Displacement("right", 0, 0.0),
+           Traction("top", normal=-q), Drained("top")]
+    sol = solve(BiotProblem(mesh, {"all": mat}, bcs), times)   # sol.pressure (nt, np), sol.displacement (nt, np, dim)
+    p_exact = analytic.terzaghi_pressure(sol.points[:, 1], t, mat, q, height)      # compare with sol.pressure
+
+See ``docs/API.md`` for a runnable version with its error bound.
 
 Modules: material (BiotMaterial), meshes (TaggedMesh, generators, gmsh import), boundary (BCs), assembly
 (BiotProblem, P2-P1 blocks), timestepping (solve, Solution), linear_solvers (SuperLU symmetric mode),
