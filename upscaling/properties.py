@@ -167,23 +167,31 @@ class EffectiveProperties:
         return out
 
     def finite_attrs(self) -> dict:
-        """:meth:`to_attrs` with non-finite values (tests not run) replaced by -1 and listed in ``missing``.
-
-        The results store refuses NaN; a parameter that was not measured is written as -1 with its name in the
-        ``missing`` attribute, and :meth:`from_attrs` turns it back into NaN.
+        """:meth:`to_attrs` without what was not measured (the results store refuses NaN, and no stand-in value
+        is written): a non-finite value (its test not run) is left out and named in ``missing``; a spread is
+        left out when its value is, when it is not finite, and for every parameter when ``n_samples < 2`` (one
+        sample has no spread); the spreads left out are named in ``spread_not_measured`` with the reason in
+        ``spread_note``.  :meth:`from_attrs` reads what is absent back as NaN.
         """
         out = self.to_attrs()
-        missing = []
-        for k, v in list(out.items()):
-            if isinstance(v, (float, np.ndarray)) and not np.all(np.isfinite(v)):
-                missing.append(k)
-                out[k] = np.where(np.isfinite(v), v, -1.0) if isinstance(v, np.ndarray) else -1.0
+        missing = [k for k, v in out.items() if isinstance(v, (float, np.ndarray)) and not k.endswith("_std")
+                   and not np.all(np.isfinite(v))]
+        few = self.n_samples < 2
+        no_spread = [k + "_std" for k in UPSCALING_ATTRS
+                     if few or k in missing or not np.all(np.isfinite(out[k + "_std"]))]
+        for k in missing + no_spread:
+            del out[k]
         out["missing"] = json.dumps(missing)
+        if no_spread:
+            out["spread_not_measured"] = json.dumps(no_spread)
+            out["spread_note"] = (f"n_samples = {self.n_samples}: one sample has no spread" if few else
+                                  "no spread where the parameter was not measured")
         return out
 
     @classmethod
     def from_attrs(cls, attrs) -> "EffectiveProperties":
-        """Inverse of :meth:`to_attrs` / :meth:`finite_attrs` (a dict or an h5py AttributeManager)."""
+        """Inverse of :meth:`to_attrs` / :meth:`finite_attrs` (a dict or an h5py AttributeManager); an absent
+        value or spread is NaN (files of earlier versions wrote -1 for the names listed in ``missing``)."""
         attrs = dict(attrs)
         missing = attrs.get("missing", "[]")
         missing = set(json.loads(missing.decode() if isinstance(missing, bytes) else missing))
@@ -199,7 +207,7 @@ class EffectiveProperties:
 
         for attr, name in UPSCALING_ATTRS.items():
             kw[name] = val(attr, _nan22() if name == "permeability" else np.nan)
-            kw[name + "_std"] = val(attr + "_std", np.zeros((2, 2)) if name == "permeability" else 0.0)
+            kw[name + "_std"] = val(attr + "_std", _nan22() if name == "permeability" else np.nan)
         kw["Kf"] = val("fluid_bulk_modulus_pa", np.nan)
         kw["viscosity"] = val("viscosity_pa_s", np.nan)
         kw["Ks"] = val("Ks_pa", np.nan)

@@ -2,7 +2,7 @@
 
 Pure functions over arrays (no I/O), used by the ``multiscale`` / ``crosscheck`` jobs and their tests.
 
-Settlement (issue 8): the continuum settlement history ``s_c(t)`` is interpolated (linearly in t) onto the
+Settlement: the continuum settlement history ``s_c(t)`` is interpolated (linearly in t) onto the
 grain-scale record times ``t_g``; the error is
 
     e_s = max_{t_g : Tv(t_g) >= Tv_min} |s_g(t_g) - s_c(t_g)| / s_final,       Tv = c t / H^2,  Tv_min = 0.02
@@ -14,7 +14,8 @@ at the slab centres at the same times:
 
     e_p = max_{times, slabs} |p_g - p_c| / q.
 
-Both pass when ``e <= tolerance`` (issue 8: 2 %).
+Both pass when ``e <= tolerance`` (2 %); :class:`CrossCheck` carries that comparison (``"<="``) for the record
+``/checks/<name>``.
 """
 from __future__ import annotations
 
@@ -38,6 +39,7 @@ class CrossCheck:
     difference: np.ndarray        # signed differences (grain - continuum), normalised
     selected: np.ndarray          # bool mask of the points that enter the max
     detail: str = ""
+    comparison: str = "<="        # passed = value <= tolerance (workflows.results.ResultsStore.check)
 
 
 def _as1(x, name):

@@ -4,6 +4,12 @@
 file in the same folder, are flushed and fsync'ed, then renamed over the old file (``os.replace`` is atomic on
 POSIX), so a run killed at any moment leaves either the previous complete file or the new one, never a torn one.
 
+Every dataset may carry a ``unit`` (SI, ``"-"`` for a ratio) and a ``doc`` (one line: what it holds); the
+results layout (``docs/RESULTS.md``, ``python -m workflows.docs --results``) is generated from them.  An alias
+(:meth:`ResultsStore.alias`) is an HDF5 hard link: a second name of the same dataset, for names that carry their
+unit next to older ones.  A check (:meth:`ResultsStore.check`) records how its value is compared with its
+tolerance (``comparison``: ``<=``, ``<``, ``>=``, ``>`` or ``range`` with ``lower`` / ``upper``).
+
 Checkpoints hold a flat dict of arrays and scalars (nested dicts are flattened with ``/``); a resumed run reads the
 last one back.  Non-finite values are refused on the way in: a NaN never reaches a file silently.
 """
@@ -21,7 +27,11 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ResultsStore", "atomic_h5", "save_flat", "load_flat", "NonFiniteError"]
+__all__ = ["ResultsStore", "atomic_h5", "save_flat", "load_flat", "NonFiniteError", "COMPARISONS"]
+
+# how a check's value is held against its tolerance: the verdict is ``value <op> tolerance``
+COMPARISONS = {"<=": lambda v, t: v <= t, "<": lambda v, t: v < t, ">=": lambda v, t: v >= t,
+               ">": lambda v, t: v > t}
 
 
 class NonFiniteError(RuntimeError):
@@ -70,18 +80,38 @@ class ResultsStore:
         self.path = Path(path)
         self._data: dict[str, np.ndarray] = {}
         self._attrs: dict[str, dict[str, Any]] = {"/": {}}
+        self._links: dict[str, str] = {}
 
     # -- writing ---------------------------------------------------------------------------------------------
-    def put(self, path: str, value, **attrs) -> None:
-        """Store dataset ``path`` (e.g. ``/continuum/pressure``) with optional attributes."""
+    def put(self, path: str, value, unit: str | None = None, doc: str | None = None, nan_means: str | None = None,
+            **attrs) -> None:
+        """Store dataset ``path`` (e.g. ``/continuum/pressure``) with its ``unit`` (SI; ``"-"`` for a ratio),
+        a one-line ``doc`` and optional further attributes.  NaN is refused unless ``nan_means`` says what it
+        stands for (e.g. "not measured: one sample has no spread"), which is then stored with it."""
         path = "/" + path.strip("/")
         arr = np.asarray(value)
         if arr.dtype.kind == "U":
             arr = arr.astype(h5py.string_dtype())
-        _check_finite(path, arr)
+        if nan_means is None:
+            _check_finite(path, arr)
+        else:
+            attrs["nan_means"] = str(nan_means)
         self._data[path] = arr
+        self._links.pop(path, None)
+        if unit is not None:
+            attrs["unit"] = unit
+        if doc is not None:
+            attrs["doc"] = doc
         if attrs:
             self.attrs(path, **attrs)
+
+    def alias(self, new: str, old: str) -> None:
+        """``new`` as a second name of the dataset ``old`` (an HDF5 hard link: same data, same attributes)."""
+        new, old = "/" + new.strip("/"), "/" + old.strip("/")
+        if old not in self._data:
+            raise KeyError(f"alias {new} -> {old}: {old} is not a dataset of this store")
+        self._data.pop(new, None)
+        self._links[new] = old
 
     def attrs(self, path: str, **attrs) -> None:
         """Set attributes on a group or dataset (groups are created as needed)."""
@@ -91,26 +121,64 @@ class ResultsStore:
                 _check_finite(f"{path}@{k}", v)
         self._attrs.setdefault(path, {}).update({k: _attr_value(v) for k, v in attrs.items()})
 
-    def check(self, name: str, value: float, tolerance: float, passed: bool, detail: str = "") -> None:
-        """Record a pass/fail check under ``/checks/<name>``."""
+    def check(self, name: str, value: float, tolerance: float, passed: bool, detail: str = "",
+              comparison: str | tuple[float, float] | None = None) -> None:
+        """Record a pass/fail check under ``/checks/<name>`` with how it compared (attribute ``comparison``).
+
+        ``comparison``: ``"<="``, ``"<"``, ``">="``, ``">"`` (the verdict is ``value <op> tolerance``) or a range
+        ``(lower, upper)`` (``lower <= value <= upper``; written as ``comparison = "range"``, ``lower``,
+        ``upper``).  A caller that gives none gets the one of ``<=`` and ``>=`` that agrees with its verdict
+        (``<=`` when both do), marked ``comparison_inferred = True``.  A verdict that contradicts the comparison
+        is logged as a warning: the check's code and its record disagree.
+        """
+        extra: dict[str, Any] = {}
+        if comparison is None:
+            agrees_ge = bool(value >= tolerance) == bool(passed) and bool(value <= tolerance) != bool(passed)
+            comparison = ">=" if agrees_ge else "<="
+            extra["comparison_inferred"] = True
+        if isinstance(comparison, (tuple, list)):
+            lo, hi = map(float, comparison)
+            agrees = (lo <= value <= hi) == bool(passed)
+            extra.update(lower=lo, upper=hi)
+            comparison = "range"
+        elif comparison in COMPARISONS:
+            agrees = bool(COMPARISONS[comparison](value, tolerance)) == bool(passed)
+        else:
+            raise ValueError(f"check {name}: comparison = {comparison!r}; expected one of "
+                             f"{sorted(COMPARISONS)} or a (lower, upper) range")
+        if not agrees:
+            log.warning("check %s: verdict %s contradicts value %.4g %s tolerance %.4g", name, passed, value,
+                        comparison, tolerance)
         self.attrs(f"/checks/{name}", value=float(value), tolerance=float(tolerance), passed=bool(passed),
-                   detail=detail)
-        (log.info if passed else log.warning)("check %s: value %.4g, tolerance %.4g -> %s %s", name, value,
-                                               tolerance, "PASS" if passed else "FAIL", detail)
+                   detail=detail, comparison=comparison, **extra)
+        (log.info if passed else log.warning)("check %s: value %.4g %s tolerance %.4g -> %s %s", name, value,
+                                               comparison, tolerance, "PASS" if passed else "FAIL", detail)
 
     def get(self, path: str):
-        return self._data["/" + path.strip("/")]
+        path = "/" + path.strip("/")
+        return self._data[self._links.get(path, path)]
 
     def __contains__(self, path: str) -> bool:
-        return "/" + path.strip("/") in self._data
+        path = "/" + path.strip("/")
+        return path in self._data or path in self._links
 
     def load_existing(self) -> None:
         """Read an existing results.h5 back into the buffer (used when a run resumes)."""
         if not self.path.exists():
             return
 
-        def visit(name, obj):
+        seen: dict[Any, str] = {}
+
+        def visit(name, link):
             key = "/" + name
+            if not isinstance(link, h5py.HardLink):
+                return
+            obj = f[name]
+            addr = h5py.h5o.get_info(obj.id).addr
+            if isinstance(obj, h5py.Dataset) and addr in seen:     # a second name of a dataset: an alias
+                self._links[key] = seen[addr]
+                return
+            seen[addr] = key
             if isinstance(obj, h5py.Dataset):
                 self._data[key] = obj[()]
             if obj.attrs:
@@ -118,12 +186,16 @@ class ResultsStore:
 
         with h5py.File(self.path, "r") as f:
             self._attrs["/"].update(dict(f.attrs))
-            f.visititems(visit)
+            f.visititems_links(visit)
 
     def flush(self) -> None:
         def writer(f: h5py.File) -> None:
             for key, arr in self._data.items():
                 f.create_dataset(key, data=arr, compression="gzip" if arr.size > 4096 else None)
+            for new, old in self._links.items():
+                if new in f:
+                    del f[new]
+                f[new] = f[old]
             for key, attrs in self._attrs.items():
                 node = f if key == "/" else f.require_group(key) if key not in f else f[key]
                 for k, v in attrs.items():

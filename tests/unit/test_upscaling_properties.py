@@ -44,15 +44,19 @@ def test_results_attrs_round_trip_with_missing_values(tmp_path):
 
     p = rigid().replace(G=np.nan)
     store = ResultsStore(tmp_path / "results.h5")
-    store.attrs("/upscaling", **p.finite_attrs())           # the store refuses NaN: missing -> -1 + list
+    store.attrs("/upscaling", **p.finite_attrs())           # the store refuses NaN: missing -> absent + list
     store.flush()
     with h5py.File(tmp_path / "results.h5") as f:
-        for key in ("K_pa", "G_pa", "alpha", "M_pa", "B", "permeability_m2", "porosity", "K_pa_std",
-                    "permeability_m2_std", "alpha_std", "M_pa_std", "B_std", "porosity_std"):
-            assert key in f["upscaling"].attrs
-        assert f["upscaling"].attrs["permeability_m2"].shape == (2, 2)
+        a = f["upscaling"].attrs
+        for key in ("K_pa", "alpha", "M_pa", "B", "permeability_m2", "porosity"):
+            assert key in a
+        # G not measured: absent and listed; one sample: no spread at all, listed with the reason (never -1)
+        assert "G_pa" not in a and "G_pa" in a["missing"]
+        assert not any(k.endswith("_std") for k in a) and "K_pa_std" in a["spread_not_measured"]
+        assert a["permeability_m2"].shape == (2, 2)
     q = EffectiveProperties.from_results(tmp_path / "results.h5")
     assert np.isnan(q.G) and q.K == p.K and np.array_equal(q.permeability, p.permeability)
+    assert np.isnan(q.K_std) and np.all(np.isnan(q.permeability_std))
 
 
 def test_continuum_handover_uses_K2D_equals_lambda_plus_G():

@@ -42,6 +42,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from workflows.jobs._continuum_checks import consistent_material, mesh_file
 from workflows.report import pyplot
 from workflows.schema import Key, REQUIRED, Section
 
@@ -173,7 +174,7 @@ def read_upscaled(path, dim: int, allow_textbook=False):
                                         viscosity=visc, dim=dim, allow_textbook=allow_textbook)
 
 
-def _material(keys: dict, dim: int, allow_textbook: bool, origin: str = ""):
+def _material(keys: dict, dim: int, allow_textbook: bool, origin: str = "", where: str = "[continuum]"):
     from continuum import BiotMaterial
 
     spec = keys.get("material", "")
@@ -182,9 +183,42 @@ def _material(keys: dict, dim: int, allow_textbook: bool, origin: str = ""):
         if not p.is_absolute() and not p.exists() and origin and not origin.startswith("builtin:"):
             p = Path(origin).parent / p
         return read_upscaled(p, dim, allow_textbook)
-    return BiotMaterial.from_moduli(keys["bulk_modulus_pa"], keys["shear_modulus_pa"], alpha=keys["biot_alpha"],
-                                    M=keys["biot_modulus_pa"], permeability=keys["permeability_m2"],
-                                    viscosity=keys["viscosity_pa_s"], dim=dim, allow_textbook=allow_textbook)
+    mat = BiotMaterial.from_moduli(keys["bulk_modulus_pa"], keys["shear_modulus_pa"], alpha=keys["biot_alpha"],
+                                   M=keys["biot_modulus_pa"], permeability=keys["permeability_m2"],
+                                   viscosity=keys["viscosity_pa_s"], dim=dim, allow_textbook=allow_textbook,
+                                   check=False)
+    return consistent_material(mat, keys, where, allow_textbook)
+
+
+_MESH_OF = {"terzaghi": ("auto", "column"), "mandel": ("auto", "mandel-slab"), "cryer": ("auto", "sphere-octant"),
+            "layered-bed": ("auto", "layered-bed")}
+
+
+def validate(scene: dict) -> None:
+    """What ``build`` needs before the first step: the mesh fits the problem (a custom mesh file exists and
+    reads), layers are given, every material passes the consistency check (``grain2biot check`` and ``run``)."""
+    from workflows.schema import SceneError
+
+    cfg = scene["continuum"]
+    origin = scene["run"].get("origin", "")
+    kind, tb = cfg["problem"], cfg["allow_textbook"]
+    if kind in _MESH_OF and cfg["mesh"] not in _MESH_OF[kind]:
+        raise SceneError("[continuum] mesh", cfg["mesh"], f"{' or '.join(map(repr, _MESH_OF[kind]))} for problem "
+                         f"{kind!r}")
+    if kind == "layered-bed":
+        if not cfg["layers"]:
+            raise SceneError("[continuum] layers", [], "at least one [[continuum.layers]] table for problem "
+                             "'layered-bed'")
+        for i, ly in enumerate(cfg["layers"]):
+            _material(ly, 2, tb, origin, where=f"[continuum.layers[{i}]]")
+    elif kind == "custom":
+        if cfg["mesh"] in MESHES:
+            raise SceneError("[continuum] mesh", cfg["mesh"], "a mesh file path for problem 'custom'")
+        from continuum import meshes
+
+        _material(cfg, meshes.from_meshio(mesh_file(cfg, origin)).dim, tb, origin)
+    else:
+        _material(cfg, 3 if kind == "cryer" else 2, tb, origin)
 
 
 # ------------------------------------------------------------------------------------------------- problems
@@ -240,7 +274,7 @@ def build(cfg: dict, origin: str = ""):
         mesh = meshes.layered_bed(cfg["width_m"], th, nx=cfg["nx"], ny_per_layer=nys)
         materials, names = {}, []
         for i, ly in enumerate(layers):
-            materials[f"layer{i}"] = _material(ly, 2, tb, origin)
+            materials[f"layer{i}"] = _material(ly, 2, tb, origin, where=f"[continuum.layers[{i}]]")
             names.append(ly["name"] or f"layer{i}")
         bcs = [Displacement("bottom", 1, 0.0), Displacement("left", 0, 0.0), Displacement("right", 0, 0.0),
                Traction("top", normal=-q), Drained("top", 0.0)]
@@ -251,10 +285,7 @@ def build(cfg: dict, origin: str = ""):
     else:  # custom
         if mesh_kind in MESHES:
             raise ValueError(f"[continuum] mesh = {mesh_kind!r}: problem 'custom' needs a mesh file path")
-        p = Path(mesh_kind)
-        if not p.is_absolute() and not p.exists() and origin and not origin.startswith("builtin:"):
-            p = Path(origin).parent / p
-        mesh = meshes.from_meshio(p)
+        mesh = meshes.from_meshio(mesh_file(cfg, origin))
         mat = _material(cfg, mesh.dim, tb, origin)
         materials = {"all": mat}
         comp = {"x": 0, "y": 1, "z": 2, "all": "all"}
@@ -315,10 +346,10 @@ def _analytic(ctx, sol, info, problem, cfg):
         store.put("/continuum/settlement_m", settle, unit="m")
         store.put("/continuum/analytic/settlement_m", sa, unit="m")
         store.check("terzaghi_pressure_rel_l2", err, tol, err <= tol,
-                    "max over output times with 0.01 <= Tv <= 1 of ||p - p_exact|| / ||p_exact||")
+                    "max over output times with 0.01 <= Tv <= 1 of ||p - p_exact|| / ||p_exact||", comparison="<=")
         serr = float(np.max(np.abs(settle - sa)) / abs(sa[-1]))
         store.check("terzaghi_settlement_rel", serr, max(tol, 1e-3), serr <= max(tol, 1e-3),
-                    "max |s - s_exact| / s_exact(t_end)")
+                    "max |s - s_exact| / s_exact(t_end)", comparison="<=")
     elif kind == "mandel":
         from continuum import analytic
 
@@ -341,7 +372,7 @@ def _analytic(ctx, sol, info, problem, cfg):
         err = abs(pc[i] - p_pk) / p_pk
         store.check("mandel_centre_peak_rel", err, tol, err <= tol,
                     f"max over output times of the centre pressure vs exact peak {p_pk:.6g} Pa at {t_pk:.4g} s "
-                    "(output times must resolve the peak)")
+                    "(output times must resolve the peak)", comparison="<=")
     elif kind == "cryer":
         from continuum.analytic_cryer import CryerSolution
 
@@ -361,7 +392,7 @@ def _analytic(ctx, sol, info, problem, cfg):
         ratio_num = float(pc.max() / an.p0)
         err = abs(pc.max() - p_pk) / p_pk
         store.check("cryer_centre_overshoot_rel", err, tol, err <= tol,
-                    f"numerical peak/B q = {ratio_num:.4f} vs exact {p_pk / an.p0:.4f}")
+                    f"numerical peak/B q = {ratio_num:.4f} vs exact {p_pk / an.p0:.4f}", comparison="<=")
     elif kind == "layered-bed":
         th = info["thicknesses"]
         Kv = [m.constrained_modulus for m in problem.materials.values()]
@@ -389,21 +420,21 @@ def _analytic(ctx, sol, info, problem, cfg):
                 err = float(np.max(vb["cumulative_relative"]))
                 store.check("layered_volume_balance_rel", err, tol, err <= tol,
                             "max over time of |sum of (storage change - boundary inflow)| / total volume moved; "
-                            f"worst single step relative to the largest step volume: {step:.3g}")
+                            f"worst single step relative to the largest step volume: {step:.3g}", comparison="<=")
             else:
                 store.check("layered_volume_balance_rel", step, tol, step <= tol,
-                            "worst step of |storage change - boundary inflow| / largest step volume")
+                            "worst step of |storage change - boundary inflow| / largest step volume", comparison="<=")
         # physical bounds (maximum principle of 1D consolidation: the pressure never exceeds its undrained value
         # eta_i q, eta = alpha M / (lam + 2G + alpha^2 M), and never goes negative); issue 2 asks 2 %
         p0 = max(m.loading_efficiency for m in problem.materials.values()) * q
         over = float(max(np.max(sol.pressure) / p0 - 1.0, -np.min(sol.pressure) / p0, 0.0))
         store.check("layered_pressure_within_bounds", over, 0.02, over <= 0.02,
-                    f"max(p/p0 - 1, -p/p0) over all vertices and output times, p0 = {p0:.6g} Pa")
+                    f"max(p/p0 - 1, -p/p0) over all vertices and output times, p0 = {p0:.6g} Pa", comparison="<=")
         # settlement between the undrained and drained bounds, and close to drained at the end when t_end >> t_c
         frac = (settle[-1] - s_undrained) / (s_drained - s_undrained)
         store.check("layered_settlement_consolidation", float(frac), 0.05, bool(0.95 <= frac <= 1.0 + 1e-3),
                     "degree of consolidation (s - s_u)/(s_d - s_u) at t_end; expected within 5 % of 1 "
-                    "when t_end >= 2 t_c")
+                    "when t_end >= 2 t_c", comparison=(0.95, 1.0 + 1e-3))
 
 
 def _volume_balance(sol):

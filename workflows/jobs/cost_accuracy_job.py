@@ -161,7 +161,7 @@ def run_cost(ctx) -> None:
     res.attrs("/cost_accuracy", **{k: v for k, v in budget.items() if k != "rows"})
     ref_cs = arr[0, 3]
     res.check("cost_accuracy_reference_settlement", float(ref_cs), tol, bool(ref_cs <= tol),
-              "reference setting's settlement cross-check error")
+              "reference setting's settlement cross-check error", comparison="<=")
     res.flush()
 
 

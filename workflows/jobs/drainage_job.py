@@ -201,11 +201,11 @@ def run(ctx) -> None:
             sw0 = 1.0 - float(net.pore_volume[init == 1].sum() / net.pore_volume.sum())
             gap = float(sw0 - curves.wetting_saturation[0])
             ctx.results.check("drainage_infinite_acting_no_entry_before_percolation", abs(gap), 1e-9,
-                              abs(gap) < 1e-9, "initial Sw - Sw at the lowest pressure step")
+                              abs(gap) < 1e-9, "initial Sw - Sw at the lowest pressure step", comparison="<")
     if len(spans) == 2 and cfg["algorithm"] != "ip" and spans["conventional"] > 0:
         ratio = spans["infinite-acting"] / spans["conventional"]
         ctx.results.check("drainage_infinite_acting_flattens_ends", ratio, 1.0, ratio < 1.0,
-                          "decades of Pc over which Sw changes: infinite-acting / conventional")
+                          "decades of Pc over which Sw changes: infinite-acting / conventional", comparison="<")
     log.info("drainage done in %.2f s", time.perf_counter() - t0)
 
 

@@ -152,10 +152,12 @@ def run_fracture_tension(ctx):
                 store.attrs(grp, **{k: float(v)})
         err = abs(out["uniform_slope"] - 1.0)
         store.check(f"fracture_{mat}_uniform_slope", err, cfg["tolerance"], err <= cfg["tolerance"],
-                    f"d sigma_wall / d p = {out['uniform_slope']:.4f} under uniform pressure, expected alpha = 1")
+                    f"d sigma_wall / d p = {out['uniform_slope']:.4f} under uniform pressure, expected alpha = 1",
+                    comparison="<=")
         if mat == "tension":
             store.check("fracture_uniform_no_breakage", float(out["uniform_broken"]), 0.0,
-                        out["uniform_broken"] == 0, "bonds broken by a uniform pore pressure (chord rule: none)")
+                        out["uniform_broken"] == 0, "bonds broken by a uniform pore pressure (chord rule: none)",
+                        comparison="<=")
         store.flush()
 
 

@@ -75,8 +75,9 @@ def _grain_sim_under_stress(packing, confining, seed):
     return relax_to_rest(sim, blocks=10, block_steps=500)
 
 
-def run_gas_invasion(packing, gas, seed=0, snapshots=True):
-    """One gas-invasion run (module docstring).  Returns a dict of arrays and scalars."""
+def run_gas_invasion(packing, gas, seed=0, snapshots=True, progress=None):
+    """One gas-invasion run (module docstring).  Returns a dict of arrays and scalars.  ``progress``: optional
+    ``progress(steps_done, steps_total)`` called at every recorded step."""
     from grainscale.fracture import classify_invasion, fracturing_number
     from grainscale.two_phase import TwoPhaseEffect, entry_pressure
 
@@ -147,6 +148,8 @@ def run_gas_invasion(packing, gas, seed=0, snapshots=True):
             rec["n_clusters"].append(tp.n_clusters)
             rec["gas_balance"].append(tp.gas_balance())
             rec["water_balance"].append(tp.water_balance() if gas["water"] == "flow" else 0.0)
+            if progress is not None:
+                progress(s, n)
         if snapshots and (s in snap_at or tp.breakthrough):
             snaps.append({"phase": tp.phase.astype(np.int8), "vpos": tp.geo.vpos.copy(), "tris": tp.net.tris.copy(),
                           "p_gas": float(tp.p_gas), "t": sim.time - tstart,
@@ -210,12 +213,13 @@ def _store(store, grp, out):
 def run_gas(ctx):
     s = ctx.scene
     gas = s.get("gas", GAS.defaults())
-    out = run_gas_invasion(s["packing"], gas, seed=ctx.seed)
+    with ctx.progress_callback("gas invasion") as bar:
+        out = run_gas_invasion(s["packing"], gas, seed=ctx.seed, progress=bar)
     _store(ctx.results, "/grainscale/fracture/gas", out)
     # check: the invasion starts no earlier than the smallest entry pressure on the injector's front allows
     ok = out["n_invaded"].max() > 0
     ctx.results.check("gas_invaded", float(out["n_invaded"].max()), 1.0, bool(ok),
-                      f"pores invaded; regime {out['regime']}, N_f = {out['fracturing_number']:.3g}")
+                      f"pores invaded; regime {out['regime']}, N_f = {out['fracturing_number']:.3g}", comparison=">=")
     ctx.results.flush()
 
 

@@ -164,17 +164,10 @@ def schedule(par: dict, cfg: dict) -> dict:
                 profile_times=(np.asarray(prof_steps, float) + 1.0) * dt, t_end=n * dt)
 
 
-def continuum_column(par: dict, load_pa: float, cfg: dict, ny=None, growth=None, times=None, load_history=None):
-    """Solve the layered continuum column on the measured parameters: the bulk ``[0, H]`` and the drained cap
-    ``[H, H_box]``, with the layer moduli ``E_layer{i}_pa`` where measured (else ``E_oed_pa`` throughout).
-
-    ``load_history = (t, q)``: the top load as the grain column's wall carried it (``grain_column``: its PI
-    servo overshoots the target by a few % over the first ~2 % of Tc and holds it within 1 % from Tv = 0.03 on),
-    linear between the samples, 0 at t = 0 and the last value after them; default the step load ``load_pa``.
-    ``s_final`` is the step load's."""
-    from continuum import BiotMaterial, BiotProblem, Displacement, Drained, Traction, meshes
-    from continuum.timestepping import solve
-    from workflows.jobs.consolidation_reference import load_history as _load_fn
+def column_layers(par: dict, cfg: dict, ny=None):
+    """The continuum column's layers: ``{region: BiotMaterial}``, thicknesses (m, bottom up) and cells per layer
+    (``continuum_column``: the bulk ``[0, H]`` split at the ``E_layer{i}_pa`` layers, then the drained cap)."""
+    from continuum import BiotMaterial
 
     H, Hb = par["H_m"], par["H_box_m"]
     n_l = int(par.get("stiffness_layers", 1))
@@ -199,6 +192,22 @@ def continuum_column(par: dict, load_pa: float, cfg: dict, ny=None, growth=None,
                                                      viscosity=par["viscosity_pa_s"], dim=2, permeability=kk)
         th.append(hi - lo)
         nys.append(cfg["cap_cells"] if in_cap else max(2, int(round(n_bulk * (hi - lo) / H))))
+    return mats, th, nys
+
+
+def continuum_column(par: dict, load_pa: float, cfg: dict, ny=None, growth=None, times=None, load_history=None):
+    """Solve the layered continuum column on the measured parameters: the bulk ``[0, H]`` and the drained cap
+    ``[H, H_box]``, with the layer moduli ``E_layer{i}_pa`` where measured (else ``E_oed_pa`` throughout).
+
+    ``load_history = (t, q)``: the top load as the grain column's wall carried it (``grain_column``: its PI
+    servo overshoots the target by a few % over the first ~2 % of Tc and holds it within 1 % from Tv = 0.03 on),
+    linear between the samples, 0 at t = 0 and the last value after them; default the step load ``load_pa``.
+    ``s_final`` is the step load's."""
+    from continuum import BiotProblem, Displacement, Drained, Traction, meshes
+    from continuum.timestepping import solve
+    from workflows.jobs.consolidation_reference import load_history as _load_fn
+
+    mats, th, nys = column_layers(par, cfg, ny)
     mesh = meshes.layered_bed(par["W_m"], th, nx=cfg["nx"], ny_per_layer=nys)
     bcs = [Displacement("bottom", 1, 0.0), Displacement("left", 0, 0.0), Displacement("right", 0, 0.0),
            Traction("top", normal=-load_pa if load_history is None else _load_fn(*load_history, -1.0)),
@@ -206,7 +215,7 @@ def continuum_column(par: dict, load_pa: float, cfg: dict, ny=None, growth=None,
     problem = BiotProblem(mesh, materials=mats, bcs=bcs)
     d = derived(par)
     sol = solve(problem, times, scheme=cfg["scheme"], growth=growth or cfg["growth"], dt_max=0.02 * d["Tc_s"])
-    top = np.isclose(sol.points[:, 1], Hb)
+    top = np.isclose(sol.points[:, 1], par["H_box_m"])
     settle = -np.asarray(sol.displacement)[:, top, 1].mean(axis=1)
     s_final = float(sum(load_pa * t / (m.lam + 2 * m.G) for t, m in zip(th, mats.values())))
     return problem, sol, settle, s_final

@@ -46,15 +46,17 @@ times), ``/multiscale/settlement_difference``, ``/multiscale/pressure_difference
 """
 from __future__ import annotations
 
+import json
 import logging
 import time
 
 import numpy as np
 
 from workflows.jobs.fluid_setup import FLUID, PACKING
-from workflows.jobs.multiscale_columns import (LAYER_RATIO_WARN, _slab_pressures, _spread_sample, continuum_column,
-                                               continuum_times, derived, grain_column, layer_modulus_ratio,
-                                               make_packing, measure_parameters, preload, schedule, slab_edges)
+from workflows.jobs.multiscale_columns import (LAYER_RATIO_WARN, _slab_pressures, _spread_sample, column_layers,
+                                               continuum_column, continuum_times, derived, grain_column,
+                                               layer_modulus_ratio, make_packing, measure_parameters, preload,
+                                               schedule, slab_edges)
 from workflows.report import pyplot
 from workflows.schema import Key, Section
 
@@ -170,9 +172,7 @@ def stage_parameters(ctx, pstate):
             par[key + "_std"] = float(vals.std(ddof=1))
             par[key + "_mean_seeds"] = float(vals.mean())
         par["n_seeds"] = float(1 + len(seeds))
-    else:
-        for key in ("E_oed_pa", "permeability_m2", "porosity", "M_pa"):
-            par[key + "_std"] = -1.0
+    else:       # one packing: no spread (write_results notes it; never a stand-in value)
         par["n_seeds"] = 1.0
     return par
 
@@ -208,10 +208,12 @@ def stage_rve(ctx):
     for key in ("K_pa", "G_pa", "k_m2"):
         v = np.array([o[key] for o in out])
         res[key] = float(v.mean())
-        res[key + "_std"] = float(v.std(ddof=1)) if len(v) > 1 else -1.0
+        if len(v) > 1:      # one sample has no spread: absent (write_results notes it)
+            res[key + "_std"] = float(v.std(ddof=1))
     c = np.array([o["K_pa"] + o["G_pa"] for o in out])
     res["constrained_pa"] = float(c.mean())
-    res["constrained_pa_std"] = float(c.std(ddof=1)) if len(c) > 1 else -1.0
+    if len(c) > 1:
+        res["constrained_pa_std"] = float(c.std(ddof=1))
     res["n_samples"] = float(len(out))
     res["linear_warnings"] = float(sum(o["warnings"] for o in out))
     return res
@@ -296,8 +298,10 @@ def write_results(ctx, par, cont, grain, wall, rve=None, used=None):
     res = ctx.results
     d = derived(par)      # Tv of the grain column (its measured c), whichever parameters fed the continuum
     tol, load = m["tolerance"], m["load_pa"]
+    par, rve = _without_stand_ins(par), _without_stand_ins(rve)
     if rve is not None:
-        res.attrs("/multiscale/rve", **rve, source="upscaling.ensemble.rve_sample: periodic packings, tests K, G, k")
+        res.attrs("/multiscale/rve", **rve, source="upscaling.ensemble.rve_sample: periodic packings, tests K, G, k",
+                  **_spread_note(rve, ("K_pa", "G_pa", "k_m2", "constrained_pa"), "n_samples"))
         res.attrs("/multiscale/used", **(used or par), parameters=m["parameters"])
     cs = settlement_error(grain["time_s"], grain["settlement_m"], cont["time_s"], cont["settlement_m"],
                           float(cont["s_final_m"]), d["c_m2_s"], par["H_m"], tv_min=m["tv_min"], tolerance=tol)
@@ -311,7 +315,8 @@ def write_results(ctx, par, cont, grain, wall, rve=None, used=None):
     res.attrs("/multiscale", **par, **d, s_final_m=float(cont["s_final_m"]), load_pa=load, tolerance=tol,
               layer_modulus_ratio=ratio,
               tv_min=m["tv_min"], **{f"wall_{k}_s": v for k, v in wall.items()},
-              parameter_source="measured on the packing (oedometric load step + Darcy solve)")
+              parameter_source="measured on the packing (oedometric load step + Darcy solve)",
+              **_spread_note(par, ("E_oed_pa", "permeability_m2", "porosity", "M_pa"), "n_seeds"))
     res.put("/multiscale/settlement_difference", cs.difference, unit="-", selected=cs.selected.astype(np.int8),
             doc="(s_grain - s_continuum) / s_final at /grainscale/consolidation/time_s")
     res.put("/multiscale/pressure_difference", cp.difference, unit="-",
@@ -319,9 +324,8 @@ def write_results(ctx, par, cont, grain, wall, rve=None, used=None):
     res.put("/multiscale/pressure_difference_max", np.max(np.abs(cp.difference), axis=1), unit="-",
             doc="max over slabs of |p_grain - p_continuum| / q per profile time")
     res.put("/multiscale/tv", d["c_m2_s"] * np.asarray(grain["time_s"]) / par["H_m"] ** 2, unit="-")
-    for k in ("time_s", "settlement_m", "profile_time_s", "pressure_profiles_pa", "slab_centre_m", "load_time_s",
-              "top_load_pa"):
-        res.put(f"/grainscale/consolidation/{k}", np.asarray(grain[k], float))
+    for k, unit, doc in _GRAIN_COLUMN:
+        res.put(f"/grainscale/consolidation/{k}", np.asarray(grain[k], float), unit=unit, doc=doc)
     res.attrs("/grainscale/consolidation", n_rebuilds=float(grain["n_rebuilds"]), steps=float(grain["steps"]),
               dt_s=float(grain["dt_s"]))
     res.put("/continuum/time_s", cont["time_s"], unit="s")
@@ -334,17 +338,38 @@ def write_results(ctx, par, cont, grain, wall, rve=None, used=None):
     res.put("/continuum/profile_pressure_pa", cont["profile_pressure_pa"], unit="Pa")
     res.attrs("/continuum", n_steps=float(cont["n_steps"]), solve_wall_s=float(cont["solve_wall_s"]),
               problem="multiscale column (bulk + drained cap)")
-    u = used or par
-    E = u["E_oed_pa"]
-    G = E / 4.0
-    for region, kf in (("layer0", 1.0), ("layer1", s["continuum"]["cap_permeability_factor"])):
-        res.attrs(f"/continuum/material/{region}", K_pa=E - G, G_pa=G, lambda_pa=E - 2 * G, alpha=u["alpha"],
-                  M_pa=u["M_pa"], permeability_m2=u["permeability_m2"] * kf,
-                  viscosity_pa_s=u["viscosity_pa_s"])
+    # every region of the column the continuum solved (multiscale_columns.column_layers), bottom up
+    mats, th, _ = column_layers(used or par, s["continuum"])
+    for (region, mat), h in zip(mats.items(), th):
+        res.attrs(f"/continuum/material/{region}", **mat.as_attrs(), thickness_m=float(h))
     for c in (cs, cp):
-        res.check(c.name, c.value, c.tolerance, c.passed, c.detail)
+        res.check(c.name, c.value, c.tolerance, c.passed, c.detail, comparison=c.comparison)
     _xdmf(ctx, cont)
     res.flush()
+
+
+_GRAIN_COLUMN = (
+    ("time_s", "s", "record times of the grain-scale column (from the load step)"),
+    ("settlement_m", "m", "settlement of the top wall"),
+    ("profile_time_s", "s", "times of the pressure profiles"),
+    ("pressure_profiles_pa", "Pa", "area-weighted pore pressure per slab (profile times x slabs)"),
+    ("slab_centre_m", "m", "slab centres above the base"),
+    ("load_time_s", "s", "times of the wall's load record (every DEM step)"),
+    ("top_load_pa", "Pa", "load the top wall carried above the base stress"))
+
+
+def _without_stand_ins(d):
+    """``d`` without the -1 spreads that checkpoints of earlier versions hold for 'not measured'."""
+    return None if d is None else {k: v for k, v in d.items() if not (k.endswith("_std") and v == -1.0)}
+
+
+def _spread_note(d: dict, keys, count: str) -> dict:
+    """``spread_not_measured`` (JSON list) and ``spread_note`` for the spreads of ``keys`` that ``d`` lacks."""
+    absent = [k + "_std" for k in keys if k + "_std" not in d]
+    if not absent:
+        return {}
+    return dict(spread_not_measured=json.dumps(absent),
+                spread_note=f"{count} = {int(d.get(count, 1))}: one sample has no spread")
 
 
 def _xdmf(ctx, cont):
@@ -385,10 +410,11 @@ def report(h5, rep) -> None:
     rep.section("Grains -> Biot parameters -> continuum column vs grain column",
                 f"Parameters {a['parameter_source']}; the continuum column has the box height with a drained cap "
                 f"above the drained-pore layer (see the job's docstring).")
-    rows = [["E_oed (constrained modulus, lambda + 2G)", a["E_oed_pa"], a["E_oed_pa_std"], "Pa"],
-            ["permeability k_yy", a["permeability_m2"], a["permeability_m2_std"], "m^2"],
-            ["porosity", a["porosity"], a["porosity_std"], "-"],
-            ["M = Kf/phi", a["M_pa"], a["M_pa_std"], "Pa"],
+    na = "not measured"
+    rows = [["E_oed (constrained modulus, lambda + 2G)", a["E_oed_pa"], a.get("E_oed_pa_std", na), "Pa"],
+            ["permeability k_yy", a["permeability_m2"], a.get("permeability_m2_std", na), "m^2"],
+            ["porosity", a["porosity"], a.get("porosity_std", na), "-"],
+            ["M = Kf/phi", a["M_pa"], a.get("M_pa_std", na), "Pa"],
             ["alpha (rigid grains)", a["alpha"], "n/a", "-"],
             ["b (pore area lost per unit strain)", a.get("volume_coupling", 1.0), "n/a", "-"],
             ["c = (k/mu)/(b/E_oed + 1/M)", a["c_m2_s"], "n/a", "m^2/s"],
@@ -398,19 +424,20 @@ def report(h5, rep) -> None:
     n_l = int(a.get("stiffness_layers", 1))
     rows[1:1] = [[f"E_oed of layer {i} (of {n_l}, from the base; grain displacements of the dry step)",
                   a[f"E_layer{i}_pa"], "n/a", "Pa"] for i in range(n_l) if f"E_layer{i}_pa" in a]
-    rep.table(f"Parameters measured on the column's packing (std over {int(a['n_seeds'])} packing seeds; "
-              "-1: not measured)", ["parameter", "value", "std", "unit"], rows)
+    rep.table(f"Parameters measured on the column's packing (std over {int(a['n_seeds'])} packing seeds)",
+              ["parameter", "value", "std", "unit"], rows)
     if "multiscale/rve" in h5:
         r = h5["multiscale/rve"].attrs
         u = h5["multiscale/used"].attrs
         rep.table(f"RVE tests (periodic packings, small strain; {int(r['n_samples'])} samples) against the column's "
                   f"load step; the continuum ran on: {u['parameters']}",
                   ["parameter", "RVE mean", "RVE std", "column", "continuum used"],
-                  [["K2D = lambda + G (Pa)", r["K_pa"], r["K_pa_std"], "n/a", "n/a"],
-                   ["G (Pa)", r["G_pa"], r["G_pa_std"], "n/a", "n/a"],
-                   ["constrained modulus lambda + 2G = K2D + G (Pa)", r["constrained_pa"], r["constrained_pa_std"],
-                    a["E_oed_pa"], u["E_oed_pa"]],
-                   ["permeability k_yy (m^2)", r["k_m2"], r["k_m2_std"], a["permeability_m2"], u["permeability_m2"]]])
+                  [["K2D = lambda + G (Pa)", r["K_pa"], r.get("K_pa_std", na), "n/a", "n/a"],
+                   ["G (Pa)", r["G_pa"], r.get("G_pa_std", na), "n/a", "n/a"],
+                   ["constrained modulus lambda + 2G = K2D + G (Pa)", r["constrained_pa"],
+                    r.get("constrained_pa_std", na), a["E_oed_pa"], u["E_oed_pa"]],
+                   ["permeability k_yy (m^2)", r["k_m2"], r.get("k_m2_std", na), a["permeability_m2"],
+                    u["permeability_m2"]]])
     Tc = float(a["Tc_s"])
     tg, sg = g["time_s"][()], g["settlement_m"][()]
     tc, sc = c["time_s"][()], c["settlement_m"][()]

@@ -90,7 +90,8 @@ def run_regime(ctx):
     ok = bool(hi.any() and lo.any() and fr[hi].all() and not fr[lo].any())
     store.check("regime_trend_fracturing_number", float(ok), 1.0, ok,
                 f"{'pressure-ramp' if ramp.any() else 'rate'} runs: N_f >= 1: {int(fr[hi].sum())}/{int(hi.sum())} "
-                f"fracture; N_f <= 0.02: {int(fr[lo].sum())}/{int(lo.sum())} fracture (expected all / none)")
+                f"fracture; N_f <= 0.02: {int(fr[lo].sum())}/{int(lo.sum())} fracture (expected all / none)",
+                comparison=">=")
     if (~ramp).any():
         hr, lr = (nf >= 1.0) & ~ramp, (nf <= 0.02) & ~ramp
         store.attrs("/grainscale/fracture/regime", rate_runs=int((~ramp).sum()),

@@ -74,6 +74,18 @@ def write_seafloor_mesh(path):
     meshio.write(str(path), seafloor_mesh_meshio(), file_format="gmsh22", binary=False)
 
 
+def validate(scene: dict) -> None:
+    """The mesh file exists, before the grain-scale stages (``grain2biot check`` and ``run``)."""
+    from types import SimpleNamespace
+
+    from workflows.schema import SceneError
+
+    name = scene["seafloor"]["mesh"]
+    if not _scene_file_path(SimpleNamespace(scene=scene), name).is_file():
+        raise SceneError("[seafloor] mesh", name, "an existing gmsh mesh file", message=f"scene key [seafloor] "
+                         f"mesh = {name!r}: no such file (looked beside the scene file and the built-in scenes)")
+
+
 def run_seafloor(ctx) -> None:
     """Upscale a coarse and a fine packing, solve the layered section on the shipped gmsh mesh, write XDMF."""
     from continuum import BiotMaterial, BiotProblem, Displacement, Drained, Traction, meshes
@@ -83,7 +95,7 @@ def run_seafloor(ctx) -> None:
     sf = s["seafloor"]
     state = ctx.checkpoint_load() or {}
     par = {}
-    for i, kind in enumerate(("coarse", "fine")):
+    for i, kind in enumerate(ctx.progress(("coarse", "fine"), total=2, desc="seafloor: upscaling packings")):
         pk = dict(s["packing"], grains=sf["grains"], radius_m=sf[f"{kind}_radius_m"])
         fluid = dict(s["fluid"], residual_aperture_m=1e-3 * sf[f"{kind}_radius_m"])
         def fn(pk=pk, fluid=fluid, i=i):
@@ -113,7 +125,8 @@ def run_seafloor(ctx) -> None:
         bcs = [Displacement("bottom", 1, 0.0), Displacement("left", 0, 0.0), Displacement("right", 0, 0.0),
                Traction("top", normal=lambda t: -rate * t), Drained("top", 0.0)]
     problem = BiotProblem(mesh, materials=mats, bcs=bcs)
-    sol = solve(problem, times, initial="rest", dt_max=0.02 * tc)
+    bar = ctx.progress(range(len(times)), total=len(times), desc="seafloor: continuum")
+    sol = solve(problem, times, initial="rest", dt_max=0.02 * tc, progress=lambda *a: next(bar, None))
     res = ctx.results
     res.put("/continuum/time_s", np.asarray(sol.times, float), unit="s")
     res.put("/continuum/points", np.asarray(sol.points, float), unit="m")
@@ -144,7 +157,7 @@ def run_seafloor(ctx) -> None:
         tol = 0.01
         res.check("seafloor_steady_gas_pressure", err, tol, err <= tol,
                   "late-time pressure vs the series-resistance steady profile, fraction of the overpressure "
-                  "(needs t_end_tc >> 1)")
+                  "(needs t_end_tc >> 1)", comparison="<=")
     _xdmf(ctx, dict(points=np.asarray(sol.points, float), cells=np.asarray(mesh.mesh.t.T, np.int64),
                     time_s=np.asarray(sol.times, float), pressure=np.asarray(sol.pressure, float),
                     displacement=np.asarray(sol.displacement, float)))

@@ -15,6 +15,12 @@ Writes (results.h5 contract):
 * ``/upscaling/curves/<test>/<curve>``: the measured curves of the first seed at the main size (columns in the
   dataset's ``columns`` attribute); ``/upscaling/samples/values_<test>`` (samples x amplitudes).
 * ``/upscaling/convergence/<parameter>``: rows (grains, mean, std, suite wall s, samples) per RVE size.
+* ``/upscaling/tables`` (``[rve] protocol = "stress-path"`` or ``"both"``): the stress-path protocol of
+  ``upscaling.stress_path`` (a periodic cell prepared as the grain columns' sediment, K0 loading to the
+  preconsolidation stress, unloading, drained oedometric increments) as stress-dependent tables with spreads
+  over the seeds (layout in ``upscaling.tables``), the history of every seed and level under
+  ``/upscaling/tables/history``, and checks ``stress_path_*``.  The default protocol is the small-strain
+  isotropic suite (everything above); its results paths keep their names.
 * ``/checks``: Biot's identities ``Ku = K + alpha^2 M`` and ``B = alpha M/Ku`` (2 %, issue 5), rigid grains
   ``alpha = 1`` (1 %) and ``M = Kf/phi`` (2 %), the permeability symmetric positive definite, and the linear
   regime of every test (the two amplitudes within 5 %).
@@ -73,6 +79,22 @@ RVE = Section("rve", [
     Key("linear_tol", "float", 0.05, "max relative difference of the two amplitudes' values", lo=0.0, lo_open=True),
     Key("damping", "float", 0.7, "PFC local damping of the quasi-static relaxation", lo=0.0, hi=0.99),
     Key("workers", "int", 0, "local processes (0: one per core)", lo=0),
+    Key("protocol", "str", "small-strain", "small-strain: the isotropic suite above; stress-path: the periodic cell "
+        "prepared as the columns' sediment, K0 loading to the preconsolidation, unloading, drained oedometric "
+        "increments -> /upscaling/tables; both", choices=("small-strain", "stress-path", "both")),
+    Key("sediment", "str", "column", "stress-path grain model and compaction: the grain columns' "
+        "(fluid_setup [packing] defaults) or this scene's [packing] and [contacts]", choices=("column", "scene")),
+    Key("stress_levels_pa", "floats", [1.0e5], "stress-path: effective vertical stresses of the table", unit="Pa",
+        lo=0.0, lo_open=True),
+    Key("preconsolidation_pa", "float", 0.0, "stress-path: sigma'_v,max of every level (0: ocr x level)", unit="Pa",
+        lo=0.0),
+    Key("ocr", "float", 1.3, "stress-path: overconsolidation ratio sigma'_v,max / sigma'_v (1.3: the multiscale "
+        "column, preloaded 1.5 x 2e4 Pa above 1e5 Pa)", lo=1.0, hi=100.0),
+    Key("increment_pa", "float", 2.0e4, "stress-path: drained oedometric stress increment (loading and unloading)",
+        unit="Pa", lo=0.0, lo_open=True),
+    Key("isotropic_pa", "float", 0.0, "stress-path: isotropic compaction stress before the K0 loading (0: the "
+        "sediment's compaction stress, at most the smallest level)", unit="Pa", lo=0.0),
+    Key("grains", "int", 0, "stress-path: grains per periodic cell (0: [packing] grains)", lo=0, hi=10 ** 6),
 ], doc="representative-volume tests and the ensemble")
 
 FLUID = Section("fluid", [
@@ -113,6 +135,113 @@ def _tasks(scene: dict, seed0: int) -> tuple[list[dict], list[int]]:
 
 
 def run(ctx) -> None:
+    protocol = ctx.scene["rve"]["protocol"]
+    if protocol in ("small-strain", "both"):
+        _small_strain(ctx)
+    if protocol in ("stress-path", "both"):
+        _stress_path(ctx)
+    ctx.results.flush()
+
+
+def column_sediment(packing: dict | None = None):
+    """The grain columns' sediment preparation (``upscaling.stress_path.SedimentPreparation``): the ``[packing]``
+    defaults of ``fluid_setup.PACKING`` (what ``multiscale``, ``consolidation`` and the other fluid jobs compact
+    with ``fluid_setup.dense_packing``), overridden by ``packing`` (e.g. a multiscale scene's section), and the
+    damping and placement fraction of ``dense_packing``."""
+    from upscaling.stress_path import SedimentPreparation
+    from workflows.jobs.fluid_setup import PACKING as COLUMN_PACKING
+    from workflows.jobs.fluid_setup import PLACEMENT_FRACTION, SEDIMENT_DAMPING
+
+    pk = {**COLUMN_PACKING.defaults(), **(packing or {})}
+    return SedimentPreparation.from_packing_section(pk, damping=SEDIMENT_DAMPING, placement_fraction=PLACEMENT_FRACTION)
+
+
+def scene_sediment(scene: dict):
+    """The stress-path preparation from this scene's ``[packing]`` and ``[contacts]`` (``[rve] sediment = "scene"``)."""
+    from upscaling.stress_path import SedimentPreparation
+
+    pk, ct = scene["packing"], scene["contacts"]
+    return SedimentPreparation(kn=ct["normal_stiffness_n_per_m"], ks_ratio=ct["stiffness_ratio"],
+                               friction=ct["friction"], compaction_friction=pk["compaction_friction"],
+                               radius=pk["radius_m"], polydispersity=pk["polydispersity"],
+                               density=ct["density_kg_m3"], damping=scene["rve"]["damping"],
+                               compaction_stress_pa=pk["confining_stress_pa"],
+                               packing_fraction0=pk["initial_packing_fraction"])
+
+
+def _stress_path(ctx) -> None:
+    """The stress-path protocol over ``[rve] seeds`` -> ``/upscaling/tables`` (``upscaling.tables`` layout)."""
+    from upscaling.stress_path import run_stress_path_ensemble
+    from upscaling.tables import summarize_stress_path, write_stress_tables
+    from workflows.ensemble import run_ensemble
+
+    scene = ctx.scene
+    rv, fl = scene["rve"], scene["fluid"]
+    if rv["sediment"] == "scene" and scene["packing"]["arrangement"] == "hex":
+        raise ValueError("[packing] arrangement = 'hex' with [rve] protocol = stress-path and sediment = 'scene'; "
+                         "expected 'random' (the stress path compacts a random periodic packing)")
+    prep = column_sediment() if rv["sediment"] == "column" else scene_sediment(scene)
+    n = rv["grains"] or scene["packing"]["grains"]
+    levels = list(rv["stress_levels_pa"])
+    if not levels:
+        raise ValueError("[rve] stress_levels_pa = []; expected at least one effective stress (Pa)")
+    pc = rv["preconsolidation_pa"]
+    if pc and max(levels) > pc:
+        raise ValueError(f"[rve] preconsolidation_pa = {pc} Pa: below the stress level {max(levels)} Pa; "
+                         f"expected every [rve] stress_levels_pa <= preconsolidation_pa (or 0: use [rve] ocr)")
+    iso = rv["isotropic_pa"]
+    if iso and iso > min(levels):
+        raise ValueError(f"[rve] isotropic_pa = {iso} Pa: above the smallest stress level {min(levels)} Pa; "
+                         f"expected 0 (automatic) or <= the smallest level")
+    workers = rv["workers"] or None
+    runner = lambda fn, tasks: run_ensemble(fn, tasks, scheduler=ctx.scheduler, workers=workers,  # noqa: E731
+                                            progress=ctx.progress)
+    seeds = [ctx.seed + s for s in rv["seeds"]]
+    log.info("rve stress path: %d grains, seeds %s, levels %s Pa", n, seeds, levels)
+    samples = run_stress_path_ensemble(seeds, runner, prep=prep, n_grains=n, stress_levels_pa=levels,
+                                       increment_pa=rv["increment_pa"], preconsolidation_pa=pc, ocr=rv["ocr"],
+                                       isotropic_pa=iso, fluid={"bulk_modulus": fl["bulk_modulus_pa"],
+                                                                "viscosity": fl["viscosity_pa_s"],
+                                                                "residual_aperture": fl["residual_aperture_m"]})
+    tables = summarize_stress_path(samples)
+    tables.attrs.update(sediment=rv["sediment"], residual_aperture_m=float(fl["residual_aperture_m"]
+                                                                          or 1e-3 * prep.radius),
+                        fluid_bulk_modulus_pa=float(fl["bulk_modulus_pa"]),
+                        preparation=json.dumps(samples[0]["prep"]))
+    res = ctx.results
+    write_stress_tables(res, tables)
+    for i, s in enumerate(samples):
+        for j, h in enumerate(s["history"]):
+            res.put(f"/upscaling/tables/history/seed{s['seed']}_level{j}", np.asarray(h, dtype=np.float64),
+                    columns=s["history_columns"])
+    res.put("/upscaling/tables/wall_s", np.array([s["wall_s"] for s in samples]), unit="s", seeds=seeds)
+    _stress_path_checks(res, tables)
+
+
+def _stress_path_checks(res, tables) -> None:
+    """Physical checks of the tables: E_oed > 0 (reloading); the reloading branch stiffer than the virgin at the
+    same stress (elastoplastic granular media); 0 < K0 < 1 on the virgin branch at least a factor 2 above the
+    isotropic compaction (a frictional packing loaded vertically pushes less sideways than down)."""
+    rel, vir = tables["reloading"], tables.branches.get("virgin")
+    E = rel["constrained_modulus_pa"]
+    res.check("stress_path_modulus_positive", float(E.min()), 0.0, bool(np.all(E > 0)),
+              f"E_oed (reloading) = {np.array2string(E, precision=4)} Pa")
+    ocr = np.broadcast_to(np.asarray(tables.attrs["ocr"], dtype=np.float64), E.shape)
+    if vir is not None and np.any(ocr > 1):
+        ratio = (E / vir["constrained_modulus_pa"])[ocr > 1]      # OCR = 1: the reloading state is the virgin one
+        res.check("stress_path_reloading_stiffer", float(ratio.min()), 1.0, bool(np.all(ratio > 1)),
+                  f"E_oed reloading / virgin at the same stress (OCR > 1) = {np.array2string(ratio, precision=3)}")
+    # virgin states within a factor 2 of the isotropic compaction keep its memory (K0 = 1 at the isotropic stress)
+    far = vir["target_stress_pa"] >= 2.0 * float(tables.attrs["isotropic_pa"]) if vir is not None else []
+    if vir is not None and np.any(far):
+        k0 = vir["k0"][far]
+        res.check("stress_path_virgin_k0", float(k0.max()), 1.0, bool(np.all((k0 > 0) & (k0 < 1))),
+                  f"K0 (virgin, levels >= 2 x the isotropic {float(tables.attrs['isotropic_pa']):.4g} Pa) = "
+                  f"{np.array2string(k0, precision=3)}; expected 0 < K0 < 1")
+
+
+def _small_strain(ctx) -> None:
+    """The small-strain isotropic suite (``upscaling.rve.run_suite``) over sizes x seeds -> /upscaling attrs."""
     from upscaling.ensemble import convergence_table, summarize
     from upscaling.properties import EffectiveProperties
     from workflows.ensemble import run_ensemble
@@ -150,23 +279,28 @@ def run(ctx) -> None:
     res.put("/upscaling/samples/wall_s", np.array([[s["n_grains"], s["seed"], s["wall_s"]["packing"],
                                                     s["wall_s"]["suite"]] for s in samples]),
             columns="grains, seed, packing wall s, suite wall s")
-    # RVE-size convergence
+    # RVE-size convergence; NaN: not measured (the test not run, or the std of one sample)
+    nan_means = "not measured: the test was not run, or a std over fewer than two samples"
+
+    def spread(n, v):
+        return v if summary[n]["n"] > 1 else np.nan
+
     for name in ("K", "G", "alpha", "M", "B", "Ku", "porosity"):
-        rows = [[n, getattr(summary[n]["properties"], name), getattr(summary[n]["properties"], name + "_std"),
-                 summary[n]["wall_s"], summary[n]["n"]] for n in sizes]
-        res.put(f"/upscaling/convergence/{name}", np.nan_to_num(np.array(rows, dtype=np.float64), nan=-1.0),
+        rows = [[n, getattr(summary[n]["properties"], name),
+                 spread(n, getattr(summary[n]["properties"], name + "_std")), summary[n]["wall_s"], summary[n]["n"]]
+                for n in sizes]
+        res.put(f"/upscaling/convergence/{name}", np.array(rows, dtype=np.float64), nan_means=nan_means,
                 columns="grains, mean, std, suite wall s, samples")
-    rows = [[n, summary[n]["properties"].permeability[0, 0], summary[n]["properties"].permeability_std[0, 0],
-             summary[n]["properties"].permeability[1, 1], summary[n]["properties"].permeability_std[1, 1],
+    rows = [[n, summary[n]["properties"].permeability[0, 0], spread(n, summary[n]["properties"].permeability_std[0, 0]),
+             summary[n]["properties"].permeability[1, 1], spread(n, summary[n]["properties"].permeability_std[1, 1]),
              summary[n]["wall_s"], summary[n]["n"]] for n in sizes]
-    res.put("/upscaling/convergence/permeability", np.nan_to_num(np.array(rows, dtype=np.float64), nan=-1.0),
+    res.put("/upscaling/convergence/permeability", np.array(rows, dtype=np.float64), nan_means=nan_means,
             columns="grains, k_xx mean, k_xx std, k_yy mean, k_yy std, suite wall s, samples")
     _checks(res, props, summary[main]["warnings"], scene["rve"]["tests"])
     if scene["packing"]["arrangement"] == "hex":
         _hex_checks(res, props, scene)
     header, table = convergence_table(summary)
     log.info("rve: %s", props.summary())
-    res.flush()
 
 
 def _sample(**kw):
@@ -179,21 +313,24 @@ def _checks(res, p, warnings, tests) -> None:
     e = p.identity_errors()
     if np.isfinite(e["Ku"]):
         res.check("biot_identity_Ku", e["Ku"], 0.02, e["Ku"] <= 0.02,
-                  f"|Ku - (K + alpha^2 M)|/Ku: Ku = {p.Ku:.5g} Pa, K + alpha^2 M = {p.K + p.alpha ** 2 * p.M:.5g} Pa")
+                  f"|Ku - (K + alpha^2 M)|/Ku: Ku = {p.Ku:.5g} Pa, K + alpha^2 M = {p.K + p.alpha ** 2 * p.M:.5g} Pa",
+                  comparison="<=")
     if np.isfinite(e["B"]):
         res.check("biot_identity_B", e["B"], 0.02, e["B"] <= 0.02,
-                  f"|B - alpha M/Ku|/B: B = {p.B:.5g}, alpha M/Ku = {p.alpha * p.M / p.Ku:.5g}")
+                  f"|B - alpha M/Ku|/B: B = {p.B:.5g}, alpha M/Ku = {p.alpha * p.M / p.Ku:.5g}", comparison="<=")
     r = p.rigid_grain_errors()
     if np.isfinite(r["alpha"]):
-        res.check("rigid_grains_alpha", r["alpha"], 0.01, r["alpha"] <= 0.01, f"|alpha - 1|, alpha = {p.alpha:.6g}")
+        res.check("rigid_grains_alpha", r["alpha"], 0.01, r["alpha"] <= 0.01, f"|alpha - 1|, alpha = {p.alpha:.6g}",
+                  comparison="<=")
     if np.isfinite(r["M"]):
         res.check("rigid_grains_M", r["M"], 0.02, r["M"] <= 0.02,
-                  f"|M - Kf/phi|/(Kf/phi): M = {p.M:.5g} Pa, Kf/phi = {p.Kf / p.porosity:.5g} Pa")
+                  f"|M - Kf/phi|/(Kf/phi): M = {p.M:.5g} Pa, Kf/phi = {p.Kf / p.porosity:.5g} Pa", comparison="<=")
     if "k" in tests:
         res.check("permeability_spd", 0.0 if p.permeability_is_spd(1e-6) else 1.0, 0.0, p.permeability_is_spd(1e-6),
-                  f"k = {np.array2string(p.permeability, precision=4)} m^2")
+                  f"k = {np.array2string(p.permeability, precision=4)} m^2", comparison="<=")
     res.check("linear_regime", float(len(warnings)), 0.0, not warnings,
-              " | ".join(warnings) if warnings else "every test: the two strain amplitudes within linear_tol")
+              " | ".join(warnings) if warnings else "every test: the two strain amplitudes within linear_tol",
+              comparison="<=")
 
 
 def _hex_checks(res, p, scene) -> None:
@@ -210,14 +347,15 @@ def _hex_checks(res, p, scene) -> None:
         if np.isfinite(v):
             e = abs(v / th_v - 1)
             res.check(f"hex_closed_form_{name}", e, 1e-3, e <= 1e-3,
-                      f"{name} = {v:.6g} Pa, lattice closed form {th_v:.6g} Pa (overlap ratio {ov:.3g})")
+                      f"{name} = {v:.6g} Pa, lattice closed form {th_v:.6g} Pa (overlap ratio {ov:.3g})",
+                      comparison="<=")
     if np.all(np.isfinite(p.permeability)):
         r = scene["packing"]["radius_m"]
         w0 = scene["fluid"]["residual_aperture_m"] or 1e-3 * r
         kt = hex_packing_permeability(r, 2 * r * (1 - ov), w0)
         e = float(np.abs(p.permeability - kt * np.eye(2)).max() / kt)
         res.check("hex_closed_form_k", e, 1e-6, e <= 1e-6, f"k_xx = {p.permeability[0, 0]:.6g} m^2, closed form "
-                  f"w^3/(12 d) = {kt:.6g} m^2")
+                  f"w^3/(12 d) = {kt:.6g} m^2", comparison="<=")
 
 
 def report(h5, rep) -> None:
@@ -229,6 +367,10 @@ def report(h5, rep) -> None:
         rep.section("Upscaling", "no /upscaling group in results.h5")
         return
     g = h5["upscaling"]
+    if "tables" in g:
+        _report_tables(g["tables"], rep)
+    if "K_pa" not in g.attrs:
+        return
     p = EffectiveProperties.from_attrs(g.attrs)
     rep.section("Effective Biot parameters",
                 "2D, per unit thickness, plane strain; K = K2D = lambda + G.  Mean +- sample standard deviation "
@@ -285,14 +427,17 @@ def report(h5, rep) -> None:
             if name not in conv:
                 continue
             c = conv[name][()]
-            ok = c[:, 1] > 0
+            ok = (c[:, 1] > 0) & np.isfinite(c[:, 2])          # NaN std: not measured (one seed)
             if not ok.any():
                 continue
-            rel = np.maximum(c[ok, 2] / c[ok, 1], 1e-7)      # log axis: a zero spread (one seed) at 1e-7
+            rel = np.maximum(c[ok, 2] / c[ok, 1], 1e-7)      # log axis: a zero spread at 1e-7
             a1.plot(c[ok, 0], rel, "o-", label=name)
             a2.plot(c[ok, 3], rel, "o-", label=name)
             for r in c[ok]:
                 rows.append([name, int(r[0]), r[1], r[2], r[2] / r[1], r[3], int(r[4])])
+        if not rows:            # no spread measured (one seed per size): nothing to draw
+            plt.close(fig)
+            return
         for ax, xl in ((a1, "grains in the RVE"), (a2, "suite wall time per sample (s)")):
             ax.set_xscale("log")
             ax.set_yscale("log")
@@ -304,6 +449,25 @@ def report(h5, rep) -> None:
                                            "against the cost of one sample (what accuracy costs in time).")
         rep.table("RVE-size convergence", ["parameter", "grains", "mean", "std", "rel. spread", "suite wall s",
                                            "samples"], rows)
+
+
+def _report_tables(t, rep) -> None:
+    from upscaling.tables import read_stress_tables
+
+    tab = read_stress_tables(t)
+    a = tab.attrs
+    rep.section("Stress-path tables", f"Periodic cells of {int(a['rve_grains'])} grains prepared as the columns' "
+                f"sediment, mean +- std over {int(a['rve_seeds'])} seeds; increments of {float(a['increment_pa']):.4g}"
+                f" Pa; OCR {a['ocr']}; B = b M / (E_oed + b M) (uniaxial strain, rigid grains).")
+    for b, rows_of in tab.branches.items():
+        rows = []
+        for i, s in enumerate(rows_of["effective_stress_pa"]):
+            k = rows_of["permeability_m2"][i]
+            rows.append([s, rows_of["constrained_modulus_pa"][i], rows_of["constrained_modulus_pa_std"][i],
+                         rows_of["k0"][i], rows_of["k0_std"][i], rows_of["storage_factor"][i],
+                         rows_of["porosity"][i], rows_of["skempton_b"][i], k[0, 0], k[1, 1]])
+        rep.table(f"{b} branch", ["sigma'_v (Pa)", "E_oed (Pa)", "std", "K0", "std", "b", "porosity", "B",
+                                  "k_xx (m^2)", "k_yy (m^2)"], rows)
 
 
 def _curve_axes(test, a, cols):
