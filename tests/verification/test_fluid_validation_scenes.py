@@ -22,6 +22,10 @@ def test_isochoric_wall_stress_rises_by_alpha_dp():
     # the effective (contact) stress is unchanged by a uniform pressure: within 2 % of the compaction stress
     eff = out["eff_stress"].mean(axis=1)
     assert np.all(np.abs(eff - eff[0]) <= 0.02 * eff[0])
+    # started at rest (fluid_start.equilibrate): the sealed sample holds its pressure to 1e-3 of the range, so each
+    # stage reaches its target (2 %, the scene's tolerance; an unrested start had reached 64.9 kPa for 20 kPa)
+    assert out["sealed_drift"] <= 1e-3
+    assert np.all(np.abs(out["p"][1:] - out["targets"]) <= 0.02 * out["targets"])
 
 
 def test_inflow_outflow_plateaus_and_return():

@@ -54,7 +54,7 @@ from workflows.jobs.fluid_setup import (FLUID, PACKING, PRESSURE_INTERVAL_LIMIT,
                                         drained_oedometric_modulus, fix_walls_and_rest, load_top,
                                         network_permeability, overconsolidate, relax_to_rest)
 from workflows.jobs.fluid_free import run_inflow_outflow_free
-from workflows.jobs.fluid_start import compacted_packing
+from workflows.jobs.fluid_start import compacted_packing, equilibrate
 from workflows.report import pyplot, report_checks
 from workflows.schema import Key, SceneError, Section
 
@@ -105,9 +105,16 @@ CONS = Section("consolidation", [
 def run_isochoric(packing: dict, fluid: dict, stages_pa, steps_per_stage, seed=0):
     sim = compacted_packing(packing, seed=seed)
     wl = sim.boundary
-    sim.step(200)
+    p_range = float(np.max(np.abs(stages_pa)))
+    rest = equilibrate(sim, float(fluid["bulk_modulus_pa"]), p_range,
+                       damping_reference=fluid.get("damping_reference", "neighbours"))
     s0 = wl.stress().copy()
     fl = add_fluid(sim, fluid)
+    # the sealed sample at rest over the test's duration: its pressure must stay within 1e-3 of the stages' range
+    p_hold = fl.mean_pressure()
+    sim.step(int(steps_per_stage) * len(stages_pa))
+    drift = abs(fl.mean_pressure() - p_hold) / p_range
+    s0 = wl.stress().copy()
     out = {"p": [0.0], "wall_stress": [s0], "eff_stress": [s0]}
     for ps in stages_pa:
         fl.set_uniform_pressure(ps)
@@ -125,6 +132,9 @@ def run_isochoric(packing: dict, fluid: dict, stages_pa, steps_per_stage, seed=0
     out["slope"] = slope
     out["porosity"] = float(fl.geo.area.sum() / wl.area)
     out["n_rebuilds"] = fl.n_rebuilds
+    out["targets"] = np.asarray(stages_pa, float)
+    out["sealed_drift"] = drift
+    out.update(rest.attrs(), grains_free=True)
     return out
 
 
@@ -335,8 +345,22 @@ def _run_iso(ctx):
     c = s.get("isochoric", ISO.defaults())
     out = run_isochoric(s["packing"], s["fluid"], c["stages_pa"], c["steps_per_stage"], seed=ctx.seed)
     err = abs(out["slope"] - 1.0)
-    _store_run(ctx, "isochoric", out, [("isochoric_wall_stress_slope", err, c["tolerance"], err <= c["tolerance"],
-                                        f"fitted d sigma_wall/d p = {out['slope']:.4f}, expected alpha = 1")])
+    tol = c["tolerance"]
+    checks = [("isochoric_wall_stress_slope", err, tol, err <= tol,
+               f"fitted d sigma_wall/d p = {out['slope']:.4f}, expected alpha = 1"),
+              ("sealed_drift", out["sealed_drift"], 1e-3, out["sealed_drift"] <= 1e-3,
+               "sealed sample at rest over the test's duration: |drift| / largest stage pressure")]
+    # each stage reaches its target: at fixed walls a uniform pressure leaves the contacts unchanged (alpha = 1),
+    # so the pressure stays where the injection set it, up to the drift the rest criterion bounds (1e-3 of the
+    # range); the scene's tolerance applies
+    for k, (pt, pm) in enumerate(zip(out["targets"], out["p"][1:])):
+        e = abs(pm - pt) / abs(pt)
+        checks.append((f"isochoric_stage_{k + 1}", e, tol, e <= tol,
+                       f"stage {k + 1}: mean pore pressure {pm:.6g} Pa vs target {pt:.6g} Pa"))
+    _store_run(ctx, "isochoric", out, checks)
+    ctx.results.attrs("/grainscale/fluid/isochoric", grains_free=True)
+    ctx.results.attrs("/checks/sealed_drift", comparison="<=")
+    ctx.results.flush()
 
 
 def _run_inout(ctx):
@@ -404,6 +428,13 @@ def _run_cons(ctx):
          f"deep pore pressure after loading (max over Tv <= {out['tv_early_end']:.3f}, where Terzaghi's is still "
          f">= 0.99 B q) vs Terzaghi's for the load the wall applied (max {out['p_ana0'] / out['load']:.4f} q), "
          f"B = {out['B']:.4f}")])
+    # unit-named aliases of the records (the short names stay: scripts read them)
+    for short, name, unit in (("t", "time_s", "s"), ("settle", "settlement_m", "m"), ("p_deep", "deep_pressure_pa",
+                              "Pa"), ("sigma_total", "top_total_stress_pa", "Pa"), ("pore_area", "pore_area_m2",
+                              "m^2"), ("box_area", "box_area_m2", "m^2"), ("p_analytic", "deep_pressure_terzaghi_pa",
+                              "Pa"), ("analytic", "settlement_terzaghi_m", "m")):
+        ctx.results.put(f"/grainscale/fluid/consolidation/{name}", out[short], unit=unit, doc=f"= {short}")
+    ctx.results.flush()
     log.info("consolidation: against the step load instead: settlement %.2f %%, deep plateau %+.2f %% of B q; deep "
              "pressure curve over Tv >= 0.02: max deviation %.2f %% of the load (reported, not checks)",
              100 * out["err_step"], 100 * (out["p_deep0"] / (out["B"] * out["load"]) - 1.0), 100 * out["p_curve_err"])
