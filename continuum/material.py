@@ -254,6 +254,9 @@ class BiotMaterial:
             problems.append(f"nu = {self.nu:.6g}: expected -1 < nu < 0.5")
         if problems:
             msg = "impossible Biot material: " + "; ".join(problems)
+            if self.lam < 0:  # the usual cause: K below G (plane strain) or 2G/3 (3D) gives a negative lambda
+                msg += (f"; the cause: lam = {self.lam:.6g} Pa < 0 (K = {self.K:.6g} Pa below "
+                        f"{'G' if self.dim == 2 else '2G/3'} with G = {self.G:.6g} Pa: nu = {self.nu:.3g} < 0)")
             if self.allow_textbook:
                 log.warning("%s (admitted: allow_textbook=True)", msg)
             else:

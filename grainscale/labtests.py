@@ -75,7 +75,8 @@ def biaxial(pk: Packing, model: ContactModel, confining_pa: float = 1e5, cycles=
     (0.02, 0.01, 0.05) = load to 2 %, unload to 1 %, reload to 5 %.
 
     ``reference = (H0, A0)``: height and area the strains refer to (default: the sample at the start), so that
-    a test can be run segment by segment (checkpoints); ``record_start`` records the starting point."""
+    a test can be run segment by segment (checkpoints); ``record_start`` records the starting point.
+    ``progress``: optional callable ``progress(steps_done, steps_total)`` called after every recorded sample."""
     if not (confining_pa > 0):
         raise ValueError(f"confining stress = {confining_pa} Pa; expected > 0 Pa")
     if any(not (0 <= c < 0.5) for c in cycles):
@@ -156,11 +157,12 @@ def oedometer_levels(stresses_pa, unload_to_pa=None):
     return levels
 
 
-def oedometer_level(sim: Simulation, stress_pa: float, tol=0.01, ratio_tol=1e-2, max_steps=200000):
-    """Bring the K0 sample to ``stress_pa`` on the top wall; returns (sigma'_v, void ratio, K0)."""
+def oedometer_level(sim: Simulation, stress_pa: float, tol=0.01, ratio_tol=1e-2, max_steps=200000, progress=None):
+    """Bring the K0 sample to ``stress_pa`` on the top wall; returns (sigma'_v, void ratio, K0).
+    ``progress`` is handed to :func:`~grainscale.packing.compact`."""
     wl = sim.boundary
     solid = float(np.pi * (sim.grains.radius ** 2).sum())
-    compact(sim, stress_pa, mode="vertical", tol=tol, ratio_tol=ratio_tol, max_steps=max_steps)
+    compact(sim, stress_pa, mode="vertical", tol=tol, ratio_tol=ratio_tol, max_steps=max_steps, progress=progress)
     ws = wl.stress()
     sv = 0.5 * (ws[2] + ws[3])
     return sv, (wl.area - solid) / solid, 0.5 * (ws[0] + ws[1]) / sv

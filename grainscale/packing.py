@@ -164,10 +164,12 @@ def place_grains(n, gsd: GSD | list, rng, width=None, aspect=1.0, loose_fraction
 
 
 def settle(sim: Simulation, tol: float = 1e-2, max_steps: int = 200000, check_every: int = 200,
-           v_tol_ratio: float = 1e-3) -> int:
+           v_tol_ratio: float = 1e-3, progress=None) -> int:
     """Step until the unbalanced-force ratio < tol and max speed < v_tol_ratio * r_med / (safety dt-scale).
 
-    Returns the number of steps taken (raises nothing when max_steps is reached; logs a warning)."""
+    Returns the number of steps taken (raises nothing when max_steps is reached; logs a warning).
+    ``progress``: optional callable ``progress(steps_done, None, "settling")`` called every ``check_every`` steps
+    (the total is open: the loop stops on equilibrium)."""
     g = sim.grains
     rmed = float(np.median(g.radius))
     v_tol = v_tol_ratio * rmed / sim.dt_crit
@@ -175,6 +177,8 @@ def settle(sim: Simulation, tol: float = 1e-2, max_steps: int = 200000, check_ev
     while steps < max_steps:
         sim.step(check_every)
         steps += check_every
+        if progress is not None:
+            progress(steps, None, "settling")
         vmax = float(np.sqrt((g.vel ** 2).sum(1)).max()) if g.n else 0.0
         if sim.n_contacts > 0 and sim.unbalanced_force_ratio() < tol and vmax < v_tol:
             return steps
@@ -183,8 +187,11 @@ def settle(sim: Simulation, tol: float = 1e-2, max_steps: int = 200000, check_ev
 
 
 def compact(sim: Simulation, stress_pa: float, mode: str = "isotropic", tol: float = 0.01,
-            ratio_tol: float = 1e-2, max_steps: int = 400000, check_every: int = 200) -> int:
-    """Servo walls to ``stress_pa`` ("isotropic": four walls; "vertical": top wall, sides fixed)."""
+            ratio_tol: float = 1e-2, max_steps: int = 400000, check_every: int = 200, progress=None) -> int:
+    """Servo walls to ``stress_pa`` ("isotropic": four walls; "vertical": top wall, sides fixed).
+
+    ``progress``: optional callable ``progress(steps_done, None, "compacting")`` called every ``check_every``
+    steps (the total is open: the loop stops when the wall stresses reach the target)."""
     wl = sim.boundary
     if not isinstance(wl, Walls):
         raise ValueError("compact: the simulation needs Walls as its boundary")
@@ -206,6 +213,8 @@ def compact(sim: Simulation, stress_pa: float, mode: str = "isotropic", tol: flo
     while steps < max_steps:
         sim.step(check_every)
         steps += check_every
+        if progress is not None:
+            progress(steps, None, "compacting")
         s = wl.stress()
         err = max(abs(s[w] - stress_pa) / stress_pa for w in active)
         if err < tol and sim.unbalanced_force_ratio() < ratio_tol:
@@ -219,8 +228,9 @@ def make_packing(n: int, gsd: GSD, seed: int = 0, model: ContactModel | None = N
                  aspect: float = 1.0, stress_pa: float | None = 1e5, mode: str = "isotropic",
                  layers=None, density: float = 2650.0, gravity: float = 9.81, settle_tol: float = 5e-2,
                  max_steps: int = 400000, damping: float = 0.7, gravity_boost: float = 10.0,
-                 return_sim: bool = False):
+                 return_sim: bool = False, progress=None):
     """Place, settle and compact ``n`` grains; returns a ``Packing`` (and the Simulation if asked).
+    ``progress`` is handed to :func:`settle` and :func:`compact`.
 
     Settling runs first under ``gravity_boost`` times gravity (local damping slows a free fall to
     (1 - a) g, so the deposit would otherwise take ~10^5 steps), then under plain gravity until the
@@ -236,13 +246,13 @@ def make_packing(n: int, gsd: GSD, seed: int = 0, model: ContactModel | None = N
     walls = Walls.box(0.0, W, 0.0, H + 2 * rmax)
     walls.max_speed = 0.05 * float(np.median(rad)) / (0.15 * math.sqrt(float(g.mass.min()) / model.kn))
     sim = Simulation(g, walls, model, gravity=(0.0, -gravity * gravity_boost), damping=LocalDamping(damping))
-    n_settle = settle(sim, tol=settle_tol, max_steps=max_steps)
+    n_settle = settle(sim, tol=settle_tol, max_steps=max_steps, progress=progress)
     if gravity_boost != 1.0:
         sim.gravity[:] = (0.0, -gravity)
-        n_settle += settle(sim, tol=settle_tol, max_steps=max_steps)
+        n_settle += settle(sim, tol=settle_tol, max_steps=max_steps, progress=progress)
     n_comp = 0
     if stress_pa:
-        n_comp = compact(sim, stress_pa, mode=mode, max_steps=max_steps)
+        n_comp = compact(sim, stress_pa, mode=mode, max_steps=max_steps, progress=progress)
     pk = Packing(pos=g.pos.copy(), radius=g.radius.copy(), box=walls.pos.copy(), density=density, seed=seed,
                  meta={"settle_steps": n_settle, "compaction_steps": n_comp,
                        "compaction_stress_pa": float(stress_pa or 0.0), "mode": mode,

@@ -1,23 +1,31 @@
 """The ``grain2biot`` command line.
 
-    grain2biot run [SCENE] [-o OUT] [--set SECTION.KEY=VALUE]... [--resume OUT] [--scheduler ADDRESS]
+    grain2biot run [SCENE] [-o OUT] [--set SECTION.KEY=VALUE]... [--resume OUT [--force]] [--scheduler ADDRESS]
     grain2biot scenes
     grain2biot check SCENE [--set ...]
     grain2biot report OUT
 
-SCENE is a path to a TOML file or the name of a built-in scene; none runs the default scene.  A user error
-(bad scene key, missing file, unstable run) exits non-zero with a one-paragraph message and no traceback;
-``--debug`` shows the traceback.
+SCENE is a path to a TOML file or the name of a built-in scene; none runs the default scene.  ``check`` makes
+every check ``run`` makes before its first physics step (schema, files, grain-size distribution, materials), and
+a scene that fails them leaves no output folder behind.  Exit status: 0 success, 2 user error (bad scene key or
+value, missing or unreadable file, bad output folder, ``--resume`` of a completed run without ``--force``), 3
+unstable run, 1 internal error, 130 interrupted (Ctrl-C), 141 (128 + SIGPIPE) when the reader of stdout went away
+(``grain2biot scenes | head -1``: quiet, as ``cat`` would be).  A user error prints a one-paragraph message and no
+traceback; ``--debug`` prints the traceback as well and keeps the same exit status.
 """
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
+import traceback
 from pathlib import Path
 
 EXIT_USER_ERROR = 2
 EXIT_UNSTABLE = 3
+EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: what a shell reports for a writer whose reader closed the pipe
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -29,7 +37,8 @@ def _parser() -> argparse.ArgumentParser:
                         help="more log output (-vv for debug)")
     common.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
                         help="warnings and errors only, no progress bars")
-    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="also print the traceback of an error (the exit status stays the same)")
     p = argparse.ArgumentParser(prog="grain2biot", description="Sediment poromechanics from grains to beds.",
                                 parents=[common])
     p.add_argument("--version", action="version", version=f"grain2biot {__version__}")
@@ -42,8 +51,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("scene", nargs="?", help="scene file (.toml) or built-in scene name")
     r.add_argument("-o", "--out", type=Path, help="output folder (default runs/<run name>)")
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override a scene value (repeatable), e.g. --set continuum.nz=40")
-    r.add_argument("--resume", type=Path, metavar="OUT", help="continue a killed run from its checkpoint")
+                   help="override a scene value (repeatable), e.g. --set run.seed=3 or, for the "
+                        "terzaghi scene, --set continuum.ny=80")
+    r.add_argument("--resume", type=Path, metavar="OUT", help="continue a killed run from its checkpoint "
+                   "(a completed run is refused unless --force)")
+    r.add_argument("--force", action="store_true", help="with --resume: run a completed run again from its start, "
+                   "overwriting its results")
     r.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address for ensembles")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -68,10 +81,15 @@ def _dispatch(args) -> int:
     from .scenes import builtin_scenes, DEFAULT_SCENE
 
     if args.command == "run":
+        if args.force and args.resume is None:
+            from .schema import SceneError
+
+            raise SceneError("--force", True, "--resume OUT with it", message="--force only goes with --resume OUT "
+                             "(a new run into an existing folder needs no flag)")
         if args.resume is not None:
             out = args.out or args.resume
             path = api.run_scene(None, out, resume=True, progress=not (args.no_progress or args.quiet),
-                                 scheduler=args.scheduler)
+                                 scheduler=args.scheduler, force=args.force)
         else:
             path = api.run_scene(args.scene, args.out, args.overrides or None,
                                  progress=not (args.no_progress or args.quiet), scheduler=args.scheduler)
@@ -101,6 +119,46 @@ def _dispatch(args) -> int:
     return EXIT_USER_ERROR
 
 
+def _checkpoint_note(exc: BaseException) -> str:
+    """Where the run's checkpoint is, when it left one (api.run_scene tags the exception with its folder)."""
+    out = getattr(exc, "grain2biot_out", None)
+    if out is not None and (Path(out) / "checkpoint.h5").exists():
+        return f"the last checkpoint is kept in {out}; continue with `grain2biot run --resume {out}`"
+    return ""
+
+
+def _quiet_broken_pipe() -> int:
+    """stdout's reader went away: point stdout at devnull so that the interpreter's final flush stays silent
+    (the recipe of the Python docs, 'Note on SIGPIPE'), and exit as a writer killed by SIGPIPE would."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    return EXIT_BROKEN_PIPE
+
+
+def _report_error(exc: Exception, debug: bool) -> int:
+    """One paragraph on stderr for a failure (the traceback first with --debug); returns the exit status."""
+    from .registry import JobImportError
+
+    if debug:
+        traceback.print_exception(exc)
+    unstable = type(exc).__name__ in ("InstabilityError", "SolverError", "NonFiniteError")
+    user = isinstance(exc, (ValueError, FileNotFoundError, OSError, KeyError)) or unstable
+    if isinstance(exc, JobImportError):  # an installation problem, named with its module and cause
+        print(f"grain2biot: error: {exc}", file=sys.stderr)
+        return 1
+    kind = "unstable run" if unstable else ("error" if user else f"internal error ({type(exc).__name__})")
+    print(f"grain2biot: {kind}: {exc}", file=sys.stderr)
+    note = _checkpoint_note(exc)
+    if unstable and note:
+        print(f"grain2biot: {note}", file=sys.stderr)
+    if not user and not debug:
+        print("grain2biot: run again with --debug for the traceback, and please report it", file=sys.stderr)
+    return EXIT_UNSTABLE if unstable else (EXIT_USER_ERROR if user else 1)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     for name, default in (("verbose", 0), ("quiet", False), ("debug", False)):
@@ -110,23 +168,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "run" and args.verbose == 0 and not args.quiet:
         logging.getLogger().setLevel(logging.INFO)
     try:
-        return _dispatch(args)
-    except KeyboardInterrupt:
-        print("grain2biot: interrupted (the last checkpoint is kept; continue with `run --resume OUT`)",
-              file=sys.stderr)
-        return 130
-    except Exception as exc:  # noqa: BLE001 - turn every failure into a message, traceback only with --debug
+        code = _dispatch(args)
+        sys.stdout.flush()  # a closed pipe shows here, not at the interpreter's exit
+        return code
+    except BrokenPipeError:
+        return _quiet_broken_pipe()
+    except KeyboardInterrupt as exc:
         if args.debug:
-            raise
-        unstable = type(exc).__name__ in ("InstabilityError", "SolverError", "NonFiniteError")
-        user = isinstance(exc, (ValueError, FileNotFoundError, OSError, KeyError)) or unstable
-        kind = "unstable run" if unstable else ("error" if user else f"internal error ({type(exc).__name__})")
-        print(f"grain2biot: {kind}: {exc}", file=sys.stderr)
-        if unstable:
-            print("grain2biot: the last good checkpoint is kept in the output folder", file=sys.stderr)
-        if not user:
-            print("grain2biot: run again with --debug for the traceback, and please report it", file=sys.stderr)
-        return EXIT_UNSTABLE if unstable else (EXIT_USER_ERROR if user else 1)
+            traceback.print_exception(exc)
+        note = _checkpoint_note(exc)
+        print("grain2biot: interrupted" + (f" ({note})" if note else " (no checkpoint was written)"),
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # noqa: BLE001 - turn every failure into a message and an exit status
+        return _report_error(exc, args.debug)
 
 
 if __name__ == "__main__":

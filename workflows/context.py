@@ -64,15 +64,45 @@ class RunContext:
         return None
 
     # -- progress ---------------------------------------------------------------------------------------------
+    def _bar(self, iterable=None, total=None, desc="", unit="it"):
+        from tqdm.auto import tqdm
+
+        return tqdm(iterable, total=total, desc=desc, file=sys.stderr, leave=False, unit=unit,
+                    disable=None if not os.environ.get("GRAIN2BIOT_PROGRESS") else False, mininterval=0.5)
+
     def progress(self, iterable: Iterable | None = None, total: int | None = None, desc: str = "") -> Iterator:
         """A progress bar on stderr (tqdm) when enabled and attached to a terminal or forced, else plain."""
         if not self.show_progress:
             return iter(iterable) if iterable is not None else iter(range(total or 0))
-        from tqdm.auto import tqdm
+        return iter(self._bar(iterable, total, desc))
 
-        return iter(tqdm(iterable, total=total, desc=desc, file=sys.stderr, leave=False,
-                         disable=None if not os.environ.get("GRAIN2BIOT_PROGRESS") else False,
-                         mininterval=0.5))
+    @contextlib.contextmanager
+    def progress_callback(self, desc: str = "", unit: str = "step"):
+        """A callback ``update(done, total=None, stage=None)`` for library loops that report their own progress
+        (the grainscale DEM stages): ``done`` units out of ``total`` (None: an open-ended loop that stops on
+        convergence, shown as a counter); a new ``stage`` text (or a count that starts again) restarts the bar.
+        The bar closes on exit."""
+        if not self.show_progress:
+            yield lambda done, total=None, stage=None: None
+            return
+        state = {"bar": None, "stage": None}
+
+        def update(done, total=None, stage=None):
+            bar = state["bar"]
+            if (bar is None or stage != state["stage"] or int(done) < bar.n
+                    or (total is not None and bar.total != total)):
+                if bar is not None:
+                    bar.close()
+                label = f"{desc}: {stage}" if stage else desc
+                bar = state["bar"] = self._bar(total=total, desc=label, unit=unit)
+                state["stage"] = stage
+            bar.update(int(done) - bar.n)
+
+        try:
+            yield update
+        finally:
+            if state["bar"] is not None:
+                state["bar"].close()
 
     # -- ParaView output --------------------------------------------------------------------------------------
     @contextlib.contextmanager

@@ -2,7 +2,10 @@
 
 A job module in ``workflows/jobs`` either defines ``SECTIONS``, ``REQUIRED``, ``run(ctx)`` and ``report(h5, rep)``
 (one job named after the module, minus a ``_job`` suffix), or a dict ``JOBS = {name: (SECTIONS, REQUIRED, run,
-report)}`` for several jobs.  Modules are imported lazily so that a dry DEM scene never imports the FEM stack.
+report)}`` for several jobs.  An optional module function ``validate(scene)`` checks a resolved scene beyond its
+schema (files exist, the grain-size distribution and the materials can be built); ``check`` and ``run`` both call
+it before any output is written.  Modules are imported lazily so that a dry DEM scene never imports the FEM stack;
+a job module that fails to import is an error naming the module and the cause (never a job silently missing).
 """
 from __future__ import annotations
 
@@ -16,7 +19,7 @@ from .schema import Section
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Job", "get_job", "job_names"]
+__all__ = ["Job", "JobImportError", "get_job", "job_names"]
 
 
 @dataclass(frozen=True)
@@ -27,6 +30,11 @@ class Job:
     run: Callable
     report: Callable
     module: str
+    validate: Callable | None = None  # validate(resolved scene): raises SceneError / ValueError; None = schema only
+
+
+class JobImportError(ImportError):
+    """A job module that cannot be imported (a missing dependency or a broken module)."""
 
 
 def _job_modules() -> list[str]:
@@ -35,26 +43,35 @@ def _job_modules() -> list[str]:
     return sorted(m.name for m in pkgutil.iter_modules(jobs.__path__) if not m.name.startswith("_"))
 
 
+def _import(modname: str):
+    full = f"workflows.jobs.{modname}"
+    try:
+        return importlib.import_module(full)
+    except ImportError as exc:
+        missing = f" (module {exc.name!r} is missing: install it, e.g. `pip install {exc.name}`)" \
+            if exc.name and exc.name != full else ""
+        raise JobImportError(f"job module {full} cannot be imported: {type(exc).__name__}: {exc}{missing}",
+                             name=exc.name) from exc
+
+
 def _jobs_of(modname: str) -> dict[str, Job]:
-    mod = importlib.import_module(f"workflows.jobs.{modname}")
+    mod = _import(modname)
     found: dict[str, Job] = {}
+    validate = getattr(mod, "validate", None)
     if hasattr(mod, "JOBS"):
         for name, (sections, required, run, report) in mod.JOBS.items():
-            found[name] = Job(name, tuple(sections), tuple(required), run, report, mod.__name__)
+            found[name] = Job(name, tuple(sections), tuple(required), run, report, mod.__name__, validate)
     elif hasattr(mod, "run"):
         name = getattr(mod, "JOB_NAME", modname.removesuffix("_job"))
         found[name] = Job(name, tuple(mod.SECTIONS), tuple(getattr(mod, "REQUIRED", ())), mod.run,
-                          getattr(mod, "report", lambda h5, rep: None), mod.__name__)
+                          getattr(mod, "report", lambda h5, rep: None), mod.__name__, validate)
     return found
 
 
 def _all_jobs() -> dict[str, Job]:
     jobs: dict[str, Job] = {}
     for modname in _job_modules():
-        try:
-            jobs.update(_jobs_of(modname))
-        except ImportError as exc:  # a job whose optional dependency is missing is simply not offered
-            log.warning("job module %s not available: %s", modname, exc)
+        jobs.update(_jobs_of(modname))  # a module that fails to import raises JobImportError
     return jobs
 
 

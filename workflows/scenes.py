@@ -65,10 +65,7 @@ def load_scene(scene: str | Path | None) -> tuple[dict, str]:
         if not path.exists():
             raise SceneError("scene", str(scene), "an existing .toml file or a built-in scene name",
                              message=f"scene file {scene!s} does not exist")
-        try:
-            return tomllib.loads(path.read_text()), str(path.resolve())
-        except tomllib.TOMLDecodeError as exc:
-            raise SceneError("scene", str(scene), "valid TOML", message=f"scene file {scene}: not valid TOML: {exc}")
+        return _read_toml(path), str(path.resolve())
     names = builtin_scenes()
     if str(scene) not in names:
         raise SceneError("scene", str(scene), "a .toml path or one of the built-in scenes: " + ", ".join(names),
@@ -76,6 +73,26 @@ def load_scene(scene: str | Path | None) -> tuple[dict, str]:
                                  + ", ".join(names))
     text = (_scene_dir() / f"{scene}.toml").read_text()
     return tomllib.loads(text), f"builtin:{scene}"
+
+
+def _read_toml(path: Path) -> dict:
+    """A scene file's TOML document; a SceneError naming the file when it is no UTF-8 TOML text."""
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except IsADirectoryError:
+        raise SceneError("scene", str(path), "a .toml file", message=f"scene file {path}: is a folder, expected a "
+                         ".toml file") from None
+    except OSError as exc:
+        raise SceneError("scene", str(path), "a readable .toml file",
+                         message=f"scene file {path}: cannot be read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise SceneError("scene", str(path), "a UTF-8 TOML text file", message=f"scene file {path}: not a text "
+                         f"file (byte {exc.start} is not UTF-8); expected a TOML scene") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError("scene", str(path), "valid TOML", message=f"scene file {path}: not valid TOML: {exc}") \
+            from None
 
 
 def _parse_value(text: str) -> Any:

@@ -115,12 +115,33 @@ def _gsd(p):
     spec = p["radius_m"]
     try:
         return GSD.from_spec(spec)
-    except (TypeError, KeyError, ValueError) as exc:
+    except (TypeError, KeyError, ValueError, OSError) as exc:
         from workflows.schema import SceneError
         raise SceneError("[packing] radius_m", spec, f"a valid radius distribution ({exc})") from exc
 
 
-def _make_packing(ctx, mode):
+def validate(scene: dict) -> None:
+    """What the run builds before its first DEM step: the packing file or the grain-size distribution, and the
+    contact model; a SceneError naming the key otherwise (``grain2biot check`` and ``run`` call this)."""
+    from pathlib import Path
+
+    from workflows.schema import SceneError
+
+    p = scene["packing"]
+    if p["load"]:
+        if not Path(p["load"]).is_file():
+            raise SceneError("[packing] load", p["load"], "an existing HDF5 packing file (grainscale.io)",
+                             message=f"scene key [packing] load = {p['load']!r}: no such file; expected an HDF5 "
+                                     "packing written by grainscale.io.save_packing")
+    else:
+        _gsd(p)
+    try:
+        _model(scene)
+    except ValueError as exc:
+        raise SceneError("[contacts]", None, "", message=f"scene section [contacts]: {exc}") from exc
+
+
+def _make_packing(ctx, mode, progress=None):
     """The scene's packing, from the checkpoint when resuming, else loaded or generated."""
     from grainscale.io import load_packing
     from grainscale.packing import Packing, make_packing
@@ -151,7 +172,7 @@ def _make_packing(ctx, mode):
                           stress_pa=stress, mode=mode, layers=layers, density=p["density_kg_m3"],
                           gravity=p["gravity_m_s2"], settle_tol=p["settle_tolerance"], max_steps=p["max_steps"],
                           damping=(sc.get("contacts") or CONTACTS.defaults())["local_damping"],
-                          gravity_boost=p["gravity_boost"])
+                          gravity_boost=p["gravity_boost"], progress=progress)
     ctx.checkpoint_save({"packing": _pk_state(pk)})
     return pk
 
@@ -216,13 +237,14 @@ def run_pack(ctx) -> None:
     from grainscale.packing import compact
 
     sc = ctx.scene
-    pk = _make_packing(ctx, sc["packing"]["compaction_mode"])
-    store = ctx.results
-    _write_packing(store, pk)
-    sim = _sim_from_packing(pk, _model(sc), damping=sc.get("contacts", CONTACTS.defaults())["local_damping"])
-    # bring the reloaded packing back to its compaction stress (walls reload their servos)
-    compact(sim, sc["packing"]["compaction_stress_pa"], mode=sc["packing"]["compaction_mode"], tol=0.005,
-            ratio_tol=1e-3, max_steps=sc["packing"]["max_steps"])
+    with ctx.progress_callback("pack") as bar:
+        pk = _make_packing(ctx, sc["packing"]["compaction_mode"], bar)
+        store = ctx.results
+        _write_packing(store, pk)
+        sim = _sim_from_packing(pk, _model(sc), damping=sc.get("contacts", CONTACTS.defaults())["local_damping"])
+        # bring the reloaded packing back to its compaction stress (walls reload their servos)
+        compact(sim, sc["packing"]["compaction_stress_pa"], mode=sc["packing"]["compaction_mode"], tol=0.005,
+                ratio_tol=1e-3, max_steps=sc["packing"]["max_steps"], progress=bar)
     lw, ws = _write_state(ctx, sim, "final")
     _lw_check(ctx, "dem_love_weber_vs_walls", lw, ws)
     _energy(ctx, sim)
@@ -275,12 +297,17 @@ def report_pack(h5: h5py.File, rep) -> None:
 
 # ------------------------------------------------------------------------------------------------- biaxial
 def run_biaxial(ctx) -> None:
+    with ctx.progress_callback("biaxial") as bar:
+        _biaxial(ctx, bar)
+
+
+def _biaxial(ctx, bar) -> None:
     from grainscale.labtests import _sim_from_packing, biaxial
     from grainscale.packing import compact
 
     sc = ctx.scene
     b = sc["biaxial"]
-    pk = _make_packing(ctx, "isotropic")
+    pk = _make_packing(ctx, "isotropic", bar)
     _write_packing(ctx.results, pk)
     model = _model(sc)
     sim = _sim_from_packing(pk, model, damping=(sc.get("contacts") or CONTACTS.defaults())["local_damping"])
@@ -300,14 +327,15 @@ def run_biaxial(ctx) -> None:
         log.info("resuming the biaxial test after segment %d", seg0 - 1)
     else:
         compact(sim, b["confining_stress_pa"], mode="isotropic", tol=0.005, ratio_tol=1e-3,
-                max_steps=sc["packing"]["max_steps"])
+                max_steps=sc["packing"]["max_steps"], progress=bar)
         lw, ws = _write_state(ctx, sim, "initial")
         _lw_check(ctx, "dem_love_weber_vs_walls", lw, ws)
         ref = (sim.boundary.height, sim.boundary.area)
     per_seg = max(2, b["samples"] // len(cycles))
     for k in range(seg0, len(cycles)):
+        seg = f"segment {k + 1}/{len(cycles)} to axial strain {cycles[k]:g}"
         r = biaxial(pk, model, b["confining_stress_pa"], cycles=(cycles[k],), strain_rate=rate, samples=per_seg,
-                    sim=sim, reference=ref, record_start=(k == 0))
+                    sim=sim, reference=ref, record_start=(k == 0), progress=lambda d, t, seg=seg: bar(d, t, seg))
         for key, arr in zip(("ea", "q", "ev", "p", "s3"), (r.axial_strain, r.deviator_stress_pa,
                                                            r.volumetric_strain, r.mean_stress_pa,
                                                            r.lateral_stress_pa)):
@@ -372,11 +400,16 @@ def report_pack_initial(h5, rep):
 
 # ------------------------------------------------------------------------------------------------- oedometer
 def run_oedometer(ctx) -> None:
+    with ctx.progress_callback("oedometer") as bar:
+        _oedometer(ctx, bar)
+
+
+def _oedometer(ctx, bar) -> None:
     from grainscale.labtests import _sim_from_packing
 
     sc = ctx.scene
     o = sc["oedometer"]
-    pk = _make_packing(ctx, "vertical")
+    pk = _make_packing(ctx, "vertical", bar)
     _write_packing(ctx.results, pk)
     model = _model(sc)
     sim = _sim_from_packing(pk, model, damping=(sc.get("contacts") or CONTACTS.defaults())["local_damping"])
@@ -395,7 +428,9 @@ def run_oedometer(ctx) -> None:
         log.info("resuming the oedometer test after level %d", n0 - 1)
     for n in range(n0, len(levels)):
         s_, b_ = levels[n]
-        a, e, k0 = oedometer_level(sim, s_, o["tolerance"], 1e-2, sc["packing"]["max_steps"])
+        stage = f"level {n + 1}/{len(levels)}, {s_:.3g} Pa"
+        a, e, k0 = oedometer_level(sim, s_, o["tolerance"], 1e-2, sc["packing"]["max_steps"],
+                                   progress=lambda d, t, _s, stage=stage: bar(d, t, stage))
         for k, v in zip(("sig", "e", "k0", "br"), (a, e, k0, b_)):
             cur[k].append(v)
         ctx.checkpoint_save({"packing": _pk_state(pk), "oedometer": {
@@ -409,8 +444,10 @@ def run_oedometer(ctx) -> None:
     store.put(f"{base}/k0", res.k0, unit="-")
     store.put(f"{base}/branch", res.branch, names="0 loading, 1 unloading, 2 reloading")
     store.put(f"{base}/compression_index", np.asarray(res.compression_index), unit="-")
-    store.put(f"{base}/recompression_index", np.asarray(res.recompression_index), unit="-")
-    store.attrs(base, compression_index=res.compression_index, recompression_index=res.recompression_index)
+    store.attrs(base, compression_index=res.compression_index)
+    if math.isfinite(res.recompression_index):  # none without an unload-reload cycle ([oedometer] unload_to_pa = 0)
+        store.put(f"{base}/recompression_index", np.asarray(res.recompression_index), unit="-")
+        store.attrs(base, recompression_index=res.recompression_index)
     # virgin compression includes irreversible rearrangement, recompression is mostly elastic: Cc > Cr
     # (any granular soil; Terzaghi, Peck & Mesri 1996)
     if math.isfinite(res.recompression_index):
@@ -419,7 +456,7 @@ def run_oedometer(ctx) -> None:
     # final equilibrium at the last level before the stress check (tighter than the level tolerance)
     from grainscale.packing import compact
     compact(sim, float(o["stresses_pa"][-1]), mode="vertical", tol=0.005, ratio_tol=1e-3,
-            max_steps=sc["packing"]["max_steps"])
+            max_steps=sc["packing"]["max_steps"], progress=lambda d, t, _s: bar(d, t, "final equilibrium"))
     lw, ws = _write_state(ctx, sim, "final")
     _lw_check(ctx, "dem_love_weber_vs_walls", lw, ws)
     _energy(ctx, sim)
@@ -436,7 +473,7 @@ def report_oedometer(h5: h5py.File, rep) -> None:
     s, e, br = g["effective_stress_pa"][()], g["void_ratio"][()], g["branch"][()]
     at = dict(g.attrs)
     rep.section("Oedometer (K0) test", f"compression index Cc = {at['compression_index']:.4g}, recompression "
-                f"index Cr = {at['recompression_index']:.4g}")
+                f"index Cr = {at.get('recompression_index', float('nan')):.4g}")
     fig, ax = plt.subplots(figsize=(6, 4))
     for b, lab in ((0, "loading"), (1, "unloading"), (2, "reloading")):
         sel = br == b
