@@ -177,8 +177,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             traceback.print_exception(exc)
         note = _checkpoint_note(exc)
-        print("grain2biot: interrupted" + (f" ({note})" if note else " (no checkpoint was written)"),
-              file=sys.stderr)
+        if args.command == "run":
+            note = note or "no checkpoint was written"
+        print("grain2biot: interrupted" + (f" ({note})" if note else ""), file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:  # noqa: BLE001 - turn every failure into a message and an exit status
         return _report_error(exc, args.debug)
