@@ -48,8 +48,9 @@ def _import(modname: str):
     try:
         return importlib.import_module(full)
     except ImportError as exc:
-        missing = f" (module {exc.name!r} is missing: install it, e.g. `pip install {exc.name}`)" \
-            if exc.name and exc.name != full else ""
+        ours = (exc.name or "").split(".")[0] in ("workflows", "grainscale", "continuum", "upscaling")
+        missing = f" (module {exc.name!r} is missing: install it, e.g. `pip install {exc.name.split('.')[0]}`)" \
+            if exc.name and not ours else ""
         raise JobImportError(f"job module {full} cannot be imported: {type(exc).__name__}: {exc}{missing}",
                              name=exc.name) from exc
 
