@@ -1,9 +1,19 @@
 """Calibration recovers known contact parameters from a curve the model itself produced.
 
-Target: the biaxial deviator curve (geometric axial strains 2e-4..4e-2, so that the elastic start pins k_n and
-the plastic part pins mu) of a 100-grain packing with k_n = 1e7 N/m, mu = 0.5; the fit starts 25 % / 20 % off.
-The misfit is exactly zero at the true parameters (the DEM run is deterministic), and the landscape around them
-was scanned at +-20 % (misfit 0.03-0.10); Nelder-Mead lands within 2 % -> tolerance 10 %.
+Target: the biaxial deviator curve (24 geometric axial strains 2e-4..4e-2) of a 100-grain packing with
+k_n = 1e7 N/m, mu = 0.5; the fit starts 25 % / 20 % off.  ``calibrate`` matches a small-strain feature
+(mean q at eps <= 2e-3, pins k_n) and a plastic feature (mean q at eps >= 1e-2, pins mu); see its module
+docstring.
+
+Tolerances, from the sensitivity of the features and their scatter in this packing (scans of
+k_n = 0.8..1.25e7 x mu = 0.4..0.6, each with three packings perturbed by 1e-12 relative):
+* k_n: the small-strain feature varies as k_n^0.3..0.6, and jumps by up to ~4 % between neighbouring k_n
+  (grain rearrangements during the re-equilibration) -> k_n is resolved to about 0.04 / 0.3 ~ 13 %:
+  tolerance 15 %;
+* mu: the plastic feature varies as mu^2..3, and its chaotic scatter is 5-7 % (1e-12 perturbations; single
+  post-peak points scatter by 5-10 %) -> mu is resolved to about 0.07 / 2 ~ 3.5 %: tolerance 10 %;
+* feature residual at the result: the iteration stops at the chord method's fixed point, where the
+  features agree to within their own scatter (7 %): bound 0.1.
 """
 import numpy as np
 import pytest
@@ -11,18 +21,45 @@ import pytest
 from grainscale.calibration import calibrate, load_curve, model_curve, save_curve
 from grainscale.contacts import ContactModel
 from grainscale.gsd import GSD
-from grainscale.packing import make_packing
+from grainscale.packing import Packing, make_packing
+
+KN_TOL, MU_TOL, FEATURE_TOL = 0.15, 0.10, 0.1
+STRAINS = np.geomspace(2e-4, 0.04, 24)
 
 
-def test_recovers_kn_and_friction(tmp_path):
+@pytest.fixture(scope="module")
+def setup():
     base = ContactModel(kn=1e7, friction=0.5)
     pk = make_packing(100, GSD.lognormal(1e-3, 0.2), seed=3, model=base, stress_pa=1e5)
-    strains = np.geomspace(2e-4, 0.04, 12)
-    q = model_curve(pk, base, {}, strains, 1e5, samples=400)
-    save_curve(tmp_path / "target.csv", strains, q)
+    return base, pk, model_curve(pk, base, {}, STRAINS, 1e5, samples=400)
+
+
+def _check(res):
+    assert res.params["kn"] == pytest.approx(1e7, rel=KN_TOL)
+    assert res.params["friction"] == pytest.approx(0.5, rel=MU_TOL)
+    assert res.feature_residual < FEATURE_TOL
+
+
+def test_recovers_kn_and_friction(setup, tmp_path):
+    base, pk, q = setup
+    save_curve(tmp_path / "target.csv", STRAINS, q)
     s2, q2 = load_curve(tmp_path / "target.csv")
-    res = calibrate(pk, s2, q2, base, {"kn": 1.25e7, "friction": 0.4}, fit=("kn", "friction"), samples=400,
-                    maxiter=40)
-    assert res.params["kn"] == pytest.approx(1e7, rel=0.1)
-    assert res.params["friction"] == pytest.approx(0.5, rel=0.1)
-    assert res.misfit < 0.02
+    res = calibrate(pk, s2, q2, base, {"kn": 1.25e7, "friction": 0.4}, samples=400)
+    _check(res)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_recovery_robust_to_rounding(setup, seed):
+    """Another host's rounding, emulated: the calibration runs on the packing perturbed by 1e-12 relative
+    (the target stays the unperturbed one), so the chaotic part of every trial curve decorrelates from it."""
+    base, pk, q = setup
+    rng = np.random.default_rng(seed)
+    pert = Packing(pk.pos * (1 + 1e-12 * rng.standard_normal(pk.pos.shape)), pk.radius, pk.box, pk.density)
+    res = calibrate(pert, STRAINS, q, base, {"kn": 1.25e7, "friction": 0.4}, samples=400)
+    _check(res)
+
+
+def test_rejects_unidentifiable_pair(setup):
+    base, pk, q = setup
+    with pytest.raises(ValueError, match="not separately identifiable"):
+        calibrate(pk, STRAINS, q, base, {}, fit=("kn", "ks_ratio"))
