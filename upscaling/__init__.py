@@ -58,3 +58,18 @@ def __getattr__(name):
 
 def __dir__():
     return sorted(set(globals()) | set(__all__))
+
+# the stress-path RVE protocol (``stress_path``) and its stress-dependent tables (``tables``), loaded on first use
+_LAZY = {"SedimentPreparation": "stress_path", "StressPathSettings": "stress_path",
+         "stress_path_sample": "stress_path", "run_stress_path_ensemble": "stress_path",
+         "StressPathTables": "tables", "summarize_stress_path": "tables", "write_stress_tables": "tables",
+         "read_stress_tables": "tables"}
+__all__ += list(_LAZY)
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -59,6 +59,10 @@ FLUID = Section("fluid", [
 ], doc="pore fluid on the regular-triangulation network")
 
 
+SEDIMENT_DAMPING = 0.7        # PFC local damping of the columns' sediment (dense_packing; upscaling.stress_path reads it)
+PLACEMENT_FRACTION = 0.45     # solid fraction of the random placement before compaction (the same)
+
+
 def dense_packing(grains=300, radius_m=1e-4, polydispersity=0.2, aspect=1.0, compaction_stress_pa=1e5,
                   normal_stiffness_n_per_m=1e7, friction=0.3, density_kg_m3=2650.0, seed=0):
     """A compacted packing in a walled box: RSA at ~0.45 then servo walls to the stress (no gravity).
@@ -71,14 +75,14 @@ def dense_packing(grains=300, radius_m=1e-4, polydispersity=0.2, aspect=1.0, com
     from grainscale.state import Grains, Walls
 
     R = radius_m
-    A = grains * math.pi * R * R * (1 + polydispersity ** 2 / 3) / 0.45
+    A = grains * math.pi * R * R * (1 + polydispersity ** 2 / 3) / PLACEMENT_FRACTION
     W = math.sqrt(A / aspect)
     box = np.array([0.0, W, 0.0, W * aspect])
     pos, rad = rsa_disks(grains, box, R, polydispersity=polydispersity, seed=seed, max_tries=5000)
     g = Grains.create(pos, rad, density=density_kg_m3)
     w = Walls.box(*box)
     model = ContactModel(kn=normal_stiffness_n_per_m, friction=friction)
-    sim = Simulation(g, w, model, gravity=(0.0, 0.0), damping=LocalDamping(0.7))
+    sim = Simulation(g, w, model, gravity=(0.0, 0.0), damping=LocalDamping(SEDIMENT_DAMPING))
     w.max_speed = 0.05 * R / sim.dt
     compact(sim, compaction_stress_pa)
     return fix_walls_and_rest(sim)
