@@ -31,3 +31,12 @@ from continuum.xdmf import write_xdmf
 __all__ = ["BiotMaterial", "TaggedMesh", "meshes", "BiotProblem", "BiotSystem", "assemble", "Displacement",
            "Traction", "Drained", "Flux", "RigidPlate", "solve", "Solution", "analytic", "SolverError",
            "MaterialError", "BoundaryError", "MeshError", "write_xdmf"]
+
+# stress-dependent (table) materials and the nonlinear column (continuum.tables, continuum.nonlinear,
+# continuum.nonlinear_column)
+from continuum.nonlinear import NonlinearSolution, TableProblem, solve_nonlinear  # noqa: E402
+from continuum.nonlinear_column import ColumnResult, consolidate_column, geostatic_stress  # noqa: E402
+from continuum.tables import StressTable, write_tables  # noqa: E402
+
+__all__ += ["StressTable", "write_tables", "TableProblem", "solve_nonlinear", "NonlinearSolution",
+            "consolidate_column", "ColumnResult", "geostatic_stress"]
