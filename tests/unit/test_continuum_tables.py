@@ -79,7 +79,6 @@ def test_reader_writer_round_trip(tmp_path):
 
 
 def test_errors_name_dataset_and_value():
-    s = np.geomspace(1e3, 1e6, 4)
     with pytest.raises(MaterialError, match=r"effective_stress_pa\[2\] = 1000.0"):
         _table(effective_stress_pa=np.array([1e3, 1e4, 1e3, 1e6]))
     with pytest.raises(MaterialError, match=r"constrained_modulus_pa\[1\] = -5.*> 0 Pa"):
@@ -90,4 +89,3 @@ def test_errors_name_dataset_and_value():
     one = StressTable(np.full(3, 3e4), np.array([1e6, 2e6, 3e6]), np.full(3, .5), np.ones(3), np.full(3, .4),
                       np.full(3, 1e9), np.full(3, 1e-12))
     assert one.n_levels == 1 and np.isclose(one.constrained_modulus_pa[0], 2e6)
-    del s

@@ -9,10 +9,8 @@
     two-branch integral of d sigma' / E_oed, with the largest stress seen as the history;
 (d) BDF2 stays second order in time under a smooth load (self-convergence on one mesh).
 """
-import logging
 
 import numpy as np
-import pytest
 from scipy.integrate import quad
 
 from continuum import (BiotMaterial, BiotProblem, Displacement, Drained, Traction, analytic, meshes, solve)

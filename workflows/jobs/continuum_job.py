@@ -123,7 +123,11 @@ CONTINUUM = Section("continuum", [
     Key("linear_solver", "str", "auto", "linear solver", choices=("auto", "direct", "iterative")),
     Key("load_pa", "float", 1.0e5, "applied compressive load", unit="Pa", **_POS),
     *MATERIAL_KEYS,
-    Key("material", "str", "", "'' or 'upscaled:PATH/results.h5'", check=_material_check),
+    Key("material", "str", "", "'' or 'upscaled:PATH/results.h5' (a file with /upscaling/tables runs the "
+        "stress-dependent column, continuum.consolidate_column)", check=_material_check),
+    Key("self_weight", "bool", True, "stress tables: start from the geostatic state of the buoyant self-weight"),
+    Key("grain_density_kg_m3", "float", 2650.0, "stress tables: grain density for the buoyant unit weight",
+        unit="kg/m^3", lo=1000.0, lo_open=True),
     Key("allow_textbook", "bool", False, "admit published textbook sets that fail the consistency check"),
     Key("check_tolerance", "float", 0.0, "tolerance of the main analytic check (0 = the problem's default)",
         unit="-", lo=0.0),
@@ -217,6 +221,13 @@ def validate(scene: dict) -> None:
         from continuum import meshes
 
         _material(cfg, meshes.from_meshio(mesh_file(cfg, origin)).dim, tb, origin)
+    elif tables_path(cfg, origin) is not None:   # stress tables: read (and so checked) by continuum.StressTable
+        from continuum import StressTable
+
+        if kind != "terzaghi":
+            raise SceneError("[continuum] problem", kind, "'terzaghi' (the column) for a material file with "
+                             "/upscaling/tables")
+        StressTable.from_results(tables_path(cfg, origin))
     else:
         _material(cfg, 3 if kind == "cryer" else 2, tb, origin)
 
@@ -463,11 +474,30 @@ def _volume_balance(sol):
 
 
 # ------------------------------------------------------------------------------------------------- run
+def tables_path(cfg: dict, origin: str = ""):
+    """The results.h5 of ``material = 'upscaled:PATH'`` when it holds stress tables (/upscaling/tables)."""
+    spec = cfg.get("material", "")
+    if not spec:
+        return None
+    p = Path(spec[len("upscaled:"):])
+    if not p.is_absolute() and not p.exists() and origin and not origin.startswith("builtin:"):
+        p = Path(origin).parent / p
+    if p.is_file():
+        with h5py.File(p, "r") as f:
+            if "upscaling/tables" in f:
+                return p
+    return None
+
+
 def run(ctx) -> None:
     from continuum import solve
 
     cfg = ctx.scene["continuum"]
     origin = ctx.scene["run"].get("origin", "")
+    tables = tables_path(cfg, origin)
+    if tables is not None:   # stress-dependent tables: the nonlinear column (workflows.jobs.continuum_tables)
+        from workflows.jobs.continuum_tables import run_tables
+        return run_tables(ctx, cfg, tables)
     problem, info = build(cfg, origin)
     times = output_times(cfg, info)
     kw = dict(times=times, scheme=cfg["scheme"], growth=cfg["growth"], linear_solver=cfg["linear_solver"],
