@@ -60,7 +60,7 @@ def hold_stress(sim, wall: int, target: float, n_steps: int, E_u: float, area_ra
             cb()
 
 
-def _predict(sim, fluid, volume_steps, vp, phi):
+def _predict(sim, fluid, volume_steps, vp, phi, ramp_steps=0):
     """Plateau pressures predicted from the sample's drained response along the test path (module docstring):
     a first drained step of 2 % of the wall's stress gives E_oed, b and the plateau estimates, the path replica
     the secant storage of each stage.  Restores ``sim``."""
@@ -80,7 +80,7 @@ def _predict(sim, fluid, volume_steps, vp, phi):
     S0 = phi / kf + b0 / E0
     p_est = cum / (V * S0)
     nz = np.abs(p_est) > 1e-9 * np.abs(p_est).max()
-    areas, pores, a0, vp0 = drained_path(sim, TOP, -p_est)
+    areas, pores, a0, vp0 = drained_path(sim, TOP, -p_est, ramp_steps=ramp_steps)
     sim.load_state_dict(state)
     sim._forces_valid = False
     sim.damping = damping
@@ -89,7 +89,7 @@ def _predict(sim, fluid, volume_steps, vp, phi):
     E_k = np.where(nz, -p_est / np.where(nz, strain, 1.0), E0)
     b_k = np.where(nz, (pores - vp0) / np.where(nz, areas - a0, 1.0), b0)
     pred = np.where(nz, cum / (V * (phi / kf + s)), 0.0)
-    return dict(expected=pred, expected_single_step=cum / (V * S0), E_oed=E0, b=b0, E_oed_stages=E_k, b_stages=b_k,
+    return dict(drained_box_area=areas - a0, drained_pore_area=pores - vp0, expected=pred, expected_single_step=cum / (V * S0), E_oed=E0, b=b0, E_oed_stages=E_k, b_stages=b_k,
                 storage=S0, storage_stages=phi / kf + s, expected_rigid=kf * cum / vp)
 
 
@@ -133,7 +133,8 @@ def run_inflow_outflow_free(packing: dict, fluid: dict, volume_steps, injection_
         rec["injected"].append(fl.source_volume)
 
     record()
-    plateaus = []
+    plateaus, box_pl, pore_pl, spread = [], [], [], []
+    a_start, vp_start = float(wl.area), float(fl.geo.area.sum())
     for dv in volume_steps:
         rate["q"] = dv * vp / (injection_steps * sim.dt)
         hold_stress(sim, TOP, s_top, injection_steps, E_u, rate["q"] / (pred["storage"] * pred["E_oed"]),
@@ -141,8 +142,13 @@ def run_inflow_outflow_free(packing: dict, fluid: dict, volume_steps, injection_
         rate["q"] = 0.0
         hold_stress(sim, TOP, s_top, rest_steps, E_u, cb=record)
         plateaus.append(fl.mean_pressure() - p_start)
+        spread.append(float(fl.p.max() - fl.p.min()))
+        box_pl.append(float(wl.area) - a_start)
+        pore_pl.append(float(fl.geo.area.sum()) - vp_start)
     rec = {k: np.asarray(v) for k, v in rec.items()}
     moved = float(np.sqrt(((sim.grains.pos - pos0) ** 2).sum(1)).max())
-    rec.update(pred, plateaus=np.asarray(plateaus), phi=phi, sealed_drift=drift, pressure_range=p_range,
+    rec.update(pred, plateaus=np.asarray(plateaus), plateau_box_area=np.asarray(box_pl),
+               plateau_pore_area=np.asarray(pore_pl), plateau_spread=np.asarray(spread), phi=phi, sealed_drift=drift, pressure_range=p_range,
                max_grain_displacement_m=moved, grains_free=True, **rest.attrs())
     return rec
+

@@ -22,7 +22,7 @@ the test's duration (creep stops where the forces balance):
 ``equilibrate`` reaches it in two phases: strong local damping (a = 0.95, reference rest; the walls as the test
 has them) until the ratio is 10 x below the bound, then ``settle_steps`` steps at the test's own damping (the
 coupled runs take the damping relative to the neighbours, which releases collective motion the strong damping
-held), checked again.  Both figures are returned as reached (``unbalanced_force_ratio_at_sealing``,
+held), checked again; the pair is repeated (at most ``rounds`` times) until the bound holds.  Both figures are returned as reached (``unbalanced_force_ratio_at_sealing``,
 ``kinetic_energy_at_sealing_j_per_m``, the latter before the velocities are zeroed); a start that misses the
 bound is logged as a warning naming what was reached, and the test's ``sealed_drift`` check measures the
 drift itself.  On a 150-grain packing of the fluid scenes ``dense_packing`` leaves r = 5e-4 (a sealed sample
@@ -102,25 +102,29 @@ def rest_criterion(sim, kf: float, pressure_range: float, lam: float | None = No
 
 def equilibrate(sim, kf: float, pressure_range: float, damping_reference: str = "neighbours",
                 test_damping: float = 0.7, settle_steps: int = 3000, max_strong_steps: int = 40000,
-                block: int = 500) -> RestState:
+                block: int = 500, rounds: int = 4) -> RestState:
     """Bring ``sim`` to rest for a sealed test over ``pressure_range`` Pa (module docstring); the walls keep
     their modes.  Leaves the test's damping on ``sim`` and the grains at rest; returns what was reached."""
     from grainscale.integrate import LocalDamping
 
     r_max, k_max, lam = rest_criterion(sim, kf, pressure_range)
-    sim.damping = LocalDamping(STRONG_DAMPING)
     steps = 0
-    while steps < max_strong_steps:
-        sim.step(block)
-        steps += block
-        if sim.unbalanced_force_ratio() <= 0.1 * r_max:
+    for _ in range(int(rounds)):
+        sim.damping = LocalDamping(STRONG_DAMPING)
+        strong = 0
+        while strong < max_strong_steps:
+            sim.step(block)
+            strong += block
+            if sim.unbalanced_force_ratio() <= 0.1 * r_max:
+                break
+        sim.damping = LocalDamping(test_damping, reference=damping_reference)
+        sim.step(int(settle_steps))
+        steps += strong + int(settle_steps)
+        r, ke = sim.unbalanced_force_ratio(), sim.kinetic_energy()
+        k_max = 2.0 * sim.elastic_energy() * 1e-3 * abs(pressure_range) / kf / (1.5 * max(lam, 1e-3))
+        state = RestState(r, ke, r_max, k_max, lam, steps)
+        if state.met:
             break
-    sim.damping = LocalDamping(test_damping, reference=damping_reference)
-    sim.step(int(settle_steps))
-    steps += int(settle_steps)
-    r, ke = sim.unbalanced_force_ratio(), sim.kinetic_energy()
-    k_max = 2.0 * sim.elastic_energy() * 1e-3 * abs(pressure_range) / kf / (1.5 * max(lam, 1e-3))
-    state = RestState(r, ke, r_max, k_max, lam, steps)
     sim.grains.vel[:] = 0.0
     sim.grains.omega[:] = 0.0
     if not state.met:
@@ -204,7 +208,7 @@ def drained_modulus_wall(sim, wall: int, dstress: float, max_blocks: int = 60, b
     return ds / strain, b
 
 
-def drained_path(sim, wall: int, stresses, max_blocks: int = 60, block: int = 1000):
+def drained_path(sim, wall: int, stresses, max_blocks: int = 60, block: int = 1000, ramp_steps: int = 0):
     """The drained (dry) response of ``sim`` along a path of stress changes on ``wall`` (Pa from its current
     stress, + = more compression), the other walls fixed: for each, the wall is servoed there until its
     displacement changes by < 0.2 % per block, and the box area and the network's pore area are recorded.
@@ -216,8 +220,15 @@ def drained_path(sim, wall: int, stresses, max_blocks: int = 60, block: int = 10
     s0 = float(wl.stress()[wall])
     L0 = wl.width if ax == 0 else wl.height
     areas, pores = [], []
+    last = 0.0
     for ds in stresses:
-        wl.set_stress_control(wall, s0 + float(ds))
+        # the target moves linearly from the previous stage over ramp_steps (as a test's injection does), then holds
+        n_r = max(1, int(ramp_steps) // 10)
+        for r in range(1, n_r + 1):
+            wl.set_stress_control(wall, s0 + last + (float(ds) - last) * r / n_r)
+            if ramp_steps:
+                sim.step(10)
+        last = float(ds)
         prev = None
         for _ in range(int(max_blocks)):
             sim.step(int(block))
