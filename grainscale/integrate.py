@@ -25,28 +25,13 @@ effective stiffness is a few k, hence the PFC choice ``dt = safety * sqrt(m_min 
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit, prange
 
-# OpenMP waiting of the parallel path.  numba's "omp" threading layer runs on GNU libgomp, whose idle threads
-# spin GOMP_SPINCOUNT times (~25 ns each on the 2-core development VM) before they sleep: 300 000 (~8 ms) by
-# default, unbounded with OMP_WAIT_POLICY=ACTIVE, none with PASSIVE.  A parallel DEM step opens two regions
-# separated by a few microseconds of serial work, so threads that sleep at once pay a wake-up (0.1-0.3 ms on
-# the VM) about twice per step -- at 10k disks a step's share of work is ~0.45 ms per thread -- while long or
-# unbounded spinning burns the CPU that other processes (or this one's other thread) need on a busy machine
-# (5 x the CPU time with ACTIVE).  Default here: a short bounded spin, GOMP_SPINCOUNT_DEFAULT = 3000
-# (~75 us), which covers the gaps and the load imbalance inside a step and sleeps in the Python between
-# steps (benchmarks/results/dem.md: 10k disks on 2 quiet cores 1.6-2.1 x with it, 0.8-1.2 x passive,
-# 1.8 x active; on a busy machine 0.8-1.6 x the passive wall time at 10k disks and up to 2.6 x at 2k, where
-# ACTIVE has taken 5 x the CPU and 50 x the wall time).  Set
-# OMP_WAIT_POLICY or GOMP_SPINCOUNT yourself to override; either must be set before libgomp loads (at the
-# first parallel call), which importing this module does.  Other threading layers (tbb, workqueue) ignore it.
-GOMP_SPINCOUNT_DEFAULT = "3000"
-if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
-    os.environ["GOMP_SPINCOUNT"] = GOMP_SPINCOUNT_DEFAULT
+# OpenMP waiting of the parallel path (GOMP_SPINCOUNT) and the threading layer: grainscale.threads, applied
+# when a Simulation is built (nothing is written to the environment at import).
 
 
 DAMPING_REFERENCES = ("rest", "neighbours")

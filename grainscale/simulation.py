@@ -28,6 +28,7 @@ from . import contacts as C
 from . import integrate as I
 from . import neighbours as NB
 from . import periodic as PER
+from . import threads as T
 from . import walls as W
 from .errors import InstabilityError
 from .state import Grains, PeriodicCell, Walls
@@ -79,6 +80,11 @@ class Simulation:
         if not (0 < safety <= 1):
             raise ValueError(f"safety = {safety}; expected 0 < safety <= 1 (fraction of sqrt(m_min/k_max))")
         self.safety = float(safety)
+        if parallel == "auto":      # the faster path for this size class, by measurement (grainscale.threads)
+            parallel = T.parallel_pays(grains.n)
+        elif parallel not in (True, False):
+            raise ValueError(f"parallel = {parallel!r}; expected True, False or 'auto'")
+        T.choose_layer()           # threading layer (omp first) before numba.get_num_threads launches it
         self.parallel = bool(parallel)
         self.max_overlap_ratio = float(max_overlap_ratio)
         self.time = 0.0
