@@ -65,11 +65,4 @@ _LAZY = {"SedimentPreparation": "stress_path", "StressPathSettings": "stress_pat
          "StressPathTables": "tables", "summarize_stress_path": "tables", "write_stress_tables": "tables",
          "read_stress_tables": "tables"}
 __all__ += list(_LAZY)
-
-
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+_EXPORTS.update(_LAZY)          # one module __getattr__ (above) serves both tables

@@ -323,7 +323,8 @@ def write_results(ctx, par, cont, grain, wall, rve=None, used=None):
             doc="(p_grain - p_continuum) / q at the profile times (rows) and slabs (columns)")
     res.put("/multiscale/pressure_difference_max", np.max(np.abs(cp.difference), axis=1), unit="-",
             doc="max over slabs of |p_grain - p_continuum| / q per profile time")
-    res.put("/multiscale/tv", d["c_m2_s"] * np.asarray(grain["time_s"]) / par["H_m"] ** 2, unit="-")
+    res.put("/multiscale/tv", d["c_m2_s"] * np.asarray(grain["time_s"]) / par["H_m"] ** 2, unit="-",
+            doc="Tv = c t / H^2 at /grainscale/consolidation/time_s")
     for k, unit, doc in _GRAIN_COLUMN:
         res.put(f"/grainscale/consolidation/{k}", np.asarray(grain[k], float), unit=unit, doc=doc)
     res.attrs("/grainscale/consolidation", n_rebuilds=float(grain["n_rebuilds"]), steps=float(grain["steps"]),
