@@ -33,8 +33,10 @@ Increments at the state (drained: dry rigid grains), a stress step ``d sigma'_v 
 
       B = b M / (E_oed + b M)
 
-  (``workflows.jobs.multiscale_columns.derived``; the continuum column takes the equivalent symmetric Biot
-  material ``alpha = 1``, ``M' = b M``, ``k' = k / b``),
+  (``workflows.jobs.multiscale_columns.derived``; the continuum column takes the equivalent Biot material
+  ``alpha = 1``, ``M' = b M``, ``k' = k / b``).  A symmetric Biot material with ``alpha = b`` would give
+  ``B = b M / (E_oed + b^2 M) -> 1/b > 1`` for ``M >> E_oed``, which rigid grains cannot do; the shortfall
+  1 - b is the O(sqrt(p/kn)) undrained deficit of ``upscaling.rve`` (13 % at kn/p = 100),
 * the permeability tensor of the state (``upscaling.permeability.packing_permeability``, the column's residual
   aperture).
 

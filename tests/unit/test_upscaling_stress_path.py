@@ -106,7 +106,7 @@ REQUIRED = ("effective_stress_pa", "constrained_modulus_pa", "k0", "storage_fact
 
 
 def test_tables_layout_and_continuum_reader(samples, tmp_path):
-    from upscaling.tables import read_stress_tables, summarize_stress_path, write_stress_tables
+    from upscaling.tables import read_stress_tables, summarize_stress_path, to_stress_table, write_stress_tables
 
     tab = summarize_stress_path(samples)
     path = tmp_path / "t.h5"
@@ -126,12 +126,13 @@ def test_tables_layout_and_continuum_reader(samples, tmp_path):
     E = [s["reloading"]["constrained_modulus_pa"][0] for s in samples]
     assert back["reloading"]["constrained_modulus_pa"][0] == pytest.approx(np.mean(E), rel=1e-12)
     assert back["reloading"]["constrained_modulus_pa_std"][0] == pytest.approx(np.std(E, ddof=1), rel=1e-12)
-    try:
-        from continuum.tables import StressTable
-    except ImportError:           # the continuum reader is optional here
-        return
-    st = StressTable.from_results(path)
+    from continuum.tables import StressTable
+
+    st = StressTable.from_results(path)            # the continuum's reader takes the layout
     assert st.virgin is not None and st.constrained_modulus_pa[0] == pytest.approx(np.mean(E), rel=1e-12)
+    direct = to_stress_table(tab)                  # and the in-memory hand-over gives the same table
+    assert direct.constrained_modulus_pa[0] == st.constrained_modulus_pa[0]
+    assert direct.virgin.k0[0] == st.virgin.k0[0] and float(direct.ocr) == OCR
 
 
 def test_bad_input_names_the_value():
@@ -163,3 +164,7 @@ def test_rve_job_stress_path_protocol(tmp_path):
         assert "stress_path_modulus_positive" in f["checks"]
         assert bool(f["checks/stress_path_modulus_positive"].attrs["passed"])
     assert (tmp_path / "report" / "index.html").exists()
+    from continuum.tables import StressTable
+
+    st = StressTable.from_results(path)            # the job's layout is the continuum's table format
+    assert st.n_levels == 1 and st.virgin is not None

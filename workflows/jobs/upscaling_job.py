@@ -219,25 +219,28 @@ def _stress_path(ctx) -> None:
 
 
 def _stress_path_checks(res, tables) -> None:
-    """Physical checks of the tables: E_oed > 0 (reloading); the reloading branch stiffer than the virgin at the
-    same stress (elastoplastic granular media); 0 < K0 < 1 on the virgin branch at least a factor 2 above the
-    isotropic compaction (a frictional packing loaded vertically pushes less sideways than down)."""
+    """Physical checks of the tables: E_oed > 0 (reloading); at levels at least a factor 2 above the isotropic
+    compaction, the reloading branch stiffer than the virgin at the same stress (elastoplastic granular media)
+    and 0 < K0 < 1 on the virgin branch (a frictional packing loaded vertically pushes less sideways than down)."""
     rel, vir = tables["reloading"], tables.branches.get("virgin")
     E = rel["constrained_modulus_pa"]
     res.check("stress_path_modulus_positive", float(E.min()), 0.0, bool(np.all(E > 0)),
               f"E_oed (reloading) = {np.array2string(E, precision=4)} Pa")
-    ocr = np.broadcast_to(np.asarray(tables.attrs["ocr"], dtype=np.float64), E.shape)
-    if vir is not None and np.any(ocr > 1):
-        ratio = (E / vir["constrained_modulus_pa"])[ocr > 1]      # OCR = 1: the reloading state is the virgin one
-        res.check("stress_path_reloading_stiffer", float(ratio.min()), 1.0, bool(np.all(ratio > 1)),
-                  f"E_oed reloading / virgin at the same stress (OCR > 1) = {np.array2string(ratio, precision=3)}")
     # virgin states within a factor 2 of the isotropic compaction keep its memory (K0 = 1 at the isotropic stress)
-    far = vir["target_stress_pa"] >= 2.0 * float(tables.attrs["isotropic_pa"]) if vir is not None else []
-    if vir is not None and np.any(far):
-        k0 = vir["k0"][far]
-        res.check("stress_path_virgin_k0", float(k0.max()), 1.0, bool(np.all((k0 > 0) & (k0 < 1))),
-                  f"K0 (virgin, levels >= 2 x the isotropic {float(tables.attrs['isotropic_pa']):.4g} Pa) = "
-                  f"{np.array2string(k0, precision=3)}; expected 0 < K0 < 1")
+    ocr = np.broadcast_to(np.asarray(tables.attrs["ocr"], dtype=np.float64), E.shape)
+    far = rel["target_stress_pa"] >= 2.0 * float(tables.attrs["isotropic_pa"])
+    if vir is None or not np.any(far):
+        return
+    sel = far & (ocr > 1)                                      # OCR = 1: the reloading state is the virgin one
+    if np.any(sel):
+        ratio = (E / vir["constrained_modulus_pa"])[sel]
+        res.check("stress_path_reloading_stiffer", float(ratio.min()), 1.0, bool(np.all(ratio > 1)),
+                  f"E_oed reloading / virgin at the same stress (OCR > 1, levels >= 2 x the isotropic stress) = "
+                  f"{np.array2string(ratio, precision=3)}")
+    k0 = vir["k0"][far]
+    res.check("stress_path_virgin_k0", float(k0.max()), 1.0, bool(np.all((k0 > 0) & (k0 < 1))),
+              f"K0 (virgin, levels >= 2 x the isotropic {float(tables.attrs['isotropic_pa']):.4g} Pa) = "
+              f"{np.array2string(k0, precision=3)}; expected 0 < K0 < 1")
 
 
 def _small_strain(ctx) -> None:
