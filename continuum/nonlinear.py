@@ -31,13 +31,24 @@ Euler step after the undrained start, as the linear solver does.  Momentum:
 int sigma'(u) : eps(v) - int p div v = f(t).v.  With a constant table this is the linear solver's system (the
 mass rows are b times those of the symmetric material alpha = 1, M' = b M, k' = k / b).
 
-Iteration (Picard, Zienkiewicz & Taylor vol. 1 ch. 3): with the material m(x) evaluated at the current iterate
-x (secant moduli, b, M, k as above), the residual r(x) = rhs_m - K_m x of the step's equations is formed
-element by element; until ||r_u|| / scale_u and ||r_p|| / scale_p (the norms of the terms of each block, free
-rows) are below ``rtol``, x += K_m^-1 r.  Iteration counts and residual histories are kept per step.  The step
-matrix is not symmetric when b < 1; it is solved by SuperLU after Dirichlet elimination and the pressure scaling
-of the linear solver.  The early-time stabilisation of the linear solver is not applied: keep c dt0 / h^2 >~ 0.3
+Iteration (Zienkiewicz & Taylor vol. 1 ch. 3; Crisfield 1991 ch. 9): with the material m(x) evaluated at the
+current iterate x, the residual r(x) of the step's equations (momentum with the exactly integrated stress; the
+BDF2 mass balance with b, M, k of x) is formed element by element; until ||r_u|| / scale_u and ||r_p|| / scale_p
+(the norms of the terms of each block, free rows) are below ``rtol``, x += J^-1 r with J the Newton matrix of the
+solid (elasticity with the tangent E_oed(sigma'_n+1): the derivative of the integrated stress, exact in
+oedometric strain; the secant where a step ends within KINK_BAND of sigma'_max from below, where E_oed jumps
+between the branches) and of the Darcy term through k(sigma'_n+1), and Picard in b and M.  A step that raises
+the residual is halved (backtracking, up to 6 times).  Near a branch kink convergence is linear (up to ~100
+iterations in the first steps of a load beyond sigma'_max).  Iteration counts and residual histories are kept
+per step.  J is not symmetric; it is solved by SuperLU after Dirichlet elimination and the pressure scaling of
+the linear solver.  The early-time stabilisation of the linear solver is not applied: keep c dt0 / h^2 >~ 0.3
 at a drained face (the P2-P1 pressure overshoot is below 3 % there; ``continuum.timestepping``).
+
+History and BDF2: variable-step BDF2 is not monotone; after a load jump taken with a large step (or with step
+growth 1.3) it overshoots sigma' transiently, and a history-dependent material keeps the overshoot as a larger
+sigma'_max (measured: 0.5 % extra settlement with growth 1.3, 4e-5 with growth 1.1 and dt_max = 0.01 H^2/c;
+0.15 % when a reload beyond sigma'_max starts with a step of 0.1 H^2/c).  Use growth <= 1.1, small steps after
+load changes, or backward Euler when the history matters.
 
 Initial state: sigma'_v0 from ``TableProblem.initial_stress`` (a geostatic profile: the excess formulation, in
 which the initial stress balances the buoyant self-weight and the initial surcharge, so neither appears as a

@@ -28,8 +28,8 @@ HDF5 layout (``/upscaling/tables``, written by ``upscaling.tables`` and by :func
 ``effective_stress_pa`` (n), ``constrained_modulus_pa``, ``k0``, ``storage_factor``, ``porosity``,
 ``biot_modulus_pa`` (n), ``permeability_m2`` (n, dim, dim), optional ``dk0``, each with a ``*_std`` twin;
 subgroup ``virgin`` with the same names; attributes ``preconsolidation_pa`` and ``ocr`` (scalars, or arrays of
-n).  Other datasets and subgroups are ignored.  A branch whose levels all share one stress (the virgin branch
-of a fixed preconsolidation stress) is one constant level.
+n).  Other datasets and subgroups are ignored.  Consecutive levels within 1 % of one another are one level
+(the mean values; e.g. the virgin branch of a fixed preconsolidation stress is one constant level).
 
 References: Wood 1990, *Soil Behaviour and Critical State Soil Mechanics*; Davis & Raymond 1965,
 Geotechnique 15(2):161-173 (m_v ~ 1/sigma', k ~ m_v).
@@ -56,6 +56,7 @@ QUANTITIES = ("constrained_modulus_pa", "k0", "dk0", "storage_factor", "porosity
 _LOGLOG = ("constrained_modulus_pa", "biot_modulus_pa")
 _UNITS = {"effective_stress_pa": "Pa", "constrained_modulus_pa": "Pa", "biot_modulus_pa": "Pa",
           "permeability_m2": "m^2"}
+LEVEL_RTOL = 0.01  # levels closer than this (relative) are one level
 B_NOISE = 0.02   # b up to 2 % above 1 is sampling noise of a finite packing: passed as 1 (warning)
 
 
@@ -125,12 +126,6 @@ class StressTable:
         for i, v in enumerate(s):
             if not (np.isfinite(v) and v > 0):
                 self._err("effective_stress_pa", i, float(v), "a finite stress > 0 Pa (compression positive)")
-        d = np.diff(s)
-        tie = np.abs(d) <= 1e-9 * np.maximum(s[1:], s[:-1])
-        if np.any((d < 0) & ~tie):
-            i = int(np.nonzero((d < 0) & ~tie)[0][0]) + 1
-            self._err("effective_stress_pa", i, float(s[i]), f"levels increasing along the table (the previous "
-                      f"level is {float(s[i - 1])!r} Pa): a monotone stress axis")
         for name in QUANTITIES:
             a = getattr(self, name)
             if a is None:
@@ -187,22 +182,31 @@ class StressTable:
                                     f" the reloading branch {k.shape[1]}D: expected the same dimension")
 
     def _collapse_duplicates(self):
-        """Levels with one stress (within 1e-9) become one level holding their mean values."""
+        """Check the stress axis and merge repeated levels: consecutive levels within LEVEL_RTOL of the first of
+        their group are one level (their mean values; e.g. the virgin states of one preconsolidation stress,
+        reached within the 0.5 % servo tolerance of ``upscaling.stress_path``); the groups must increase."""
         s = self.effective_stress_pa
-        if s.size < 2:
+        grp = np.zeros(s.size, int)
+        start = s[0]
+        for i in range(1, s.size):
+            if abs(s[i] / start - 1.0) <= LEVEL_RTOL:
+                grp[i] = grp[i - 1]
+            elif s[i] > start:
+                grp[i] = grp[i - 1] + 1
+                start = s[i]
+            else:
+                self._err("effective_stress_pa", i, float(s[i]), f"levels increasing along the table (the "
+                          f"previous level is {float(s[i - 1])!r} Pa): a monotone stress axis")
+        if grp[-1] == s.size - 1:
             return
-        new = np.concatenate([[True], np.abs(np.diff(s)) > 1e-9 * s[1:]])
-        if np.all(new):
-            return
-        grp = np.cumsum(new) - 1
         cnt = np.bincount(grp)
 
         def mean(a):
             out = np.zeros((cnt.size,) + a.shape[1:])
             np.add.at(out, grp, a)
             return out / cnt.reshape((-1,) + (1,) * (a.ndim - 1))
-        log.info("%s: %d levels share %d stress values; each group taken as one level (mean values)",
-                 self.source, s.size, cnt.size)
+        log.info("%s: %d levels form %d stress levels (within %g of one another: one level, mean values)",
+                 self.source, s.size, cnt.size, LEVEL_RTOL)
         for name in ("effective_stress_pa", *QUANTITIES):
             if getattr(self, name) is not None:
                 setattr(self, name, mean(getattr(self, name)))

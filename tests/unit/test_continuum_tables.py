@@ -85,7 +85,8 @@ def test_errors_name_dataset_and_value():
         _table(constrained_modulus_pa=np.array([1e6, -5e6, 1e7, 1e8]))
     with pytest.raises(MaterialError, match=r"storage_factor\[0\]"):
         _table(storage_factor=np.array([1.5, 1, 1, 1]))
-    # repeated levels (a fixed preconsolidation stress) collapse to one constant level
-    one = StressTable(np.full(3, 3e4), np.array([1e6, 2e6, 3e6]), np.full(3, .5), np.ones(3), np.full(3, .4),
+    # repeated levels (a fixed preconsolidation stress, reached within the protocol's 0.5 % servo tolerance, in
+    # any order) are one constant level
+    one = StressTable(np.array([3.01e4, 2.99e4, 3.0e4]), np.array([1e6, 2e6, 3e6]), np.full(3, .5), np.ones(3), np.full(3, .4),
                       np.full(3, 1e9), np.full(3, 1e-12))
     assert one.n_levels == 1 and np.isclose(one.constrained_modulus_pa[0], 2e6)

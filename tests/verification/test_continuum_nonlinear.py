@@ -69,8 +69,9 @@ def test_davis_raymond():
         p_dr = sf - sf * (s0 / sf) ** pT
         err = np.max(np.abs(r.pressure[i] - p_dr)) / q
         assert err < 0.01, f"Tv = {T}: max |p - p_DR| / q = {err:.3g}"       # the issue's 1 % of the load
-        s_dr = a * H * np.log(sf / s0) * analytic.terzaghi_degree(t_ref, ref, H)
-        assert abs(r.settlement[i] / s_dr - 1.0) < 0.02                    # 1-2 % (Tv = 0.01, 20 cells)
+        if T >= 0.05:    # the settlement to the same 1 % once the drained layer spans a few cells (h = H/20)
+            s_dr = a * H * np.log(sf / s0) * analytic.terzaghi_degree(t_ref, ref, H)
+            assert abs(r.settlement[i] / s_dr - 1.0) < 0.01
     assert r.iterations.max() < 60
 
 
@@ -128,8 +129,9 @@ def test_two_branch_settlement_with_history():
 
 
 def test_bdf2_second_order_smooth_load():
-    """Self-convergence at a fixed mesh: pressure errors of uniform steps dt, dt/2, dt/4 against dt/32 fall
-    by ~4 per halving (the first ratio is still pre-asymptotic, from above)."""
+    """Self-convergence at a fixed mesh: pressure errors of uniform steps dt, dt/2, dt/4 against dt/16 fall
+    by ~4 per halving (the first ratio is still pre-asymptotic, from above; the reference has 1/16 of the
+    finest error)."""
     H, a, cv, s0, q = 1.0, 0.01, 1e-2, 1e4, 9e4
     tc = H ** 2 / cv
     t_end, tr = 0.2 * tc, 0.05 * tc
@@ -141,7 +143,7 @@ def test_bdf2_second_order_smooth_load():
     def run(n):
         return consolidate_column(table, H, load, [t_end], ny=10, self_weight=False, surcharge_pa=s0,
                                   viscosity_pa_s=MU, n_steps=n, rtol=1e-11).pressure[-1]
-    ref = run(512)
+    ref = run(256)
     e = [np.linalg.norm(run(n) - ref) for n in (16, 32, 64)]
     order = np.log2(np.array(e[:-1]) / np.array(e[1:]))
     # BDF2 (one backward-Euler start step: a local O(dt^2) error, globally still second order)
