@@ -6,10 +6,11 @@ drained top and base), one table or layers ``[(z0, z1, table), ...]`` (bottom up
 Initial (geostatic) state (Terzaghi 1943; Lambe & Whitman 1969 ch. 8): the buoyant unit weight
 gamma'(sigma') = (1 - phi(sigma')) (rho_s - rho_w) g, with the table's porosity at the current stress, gives
 
-    d sigma'_v0 / dz = -gamma'(sigma'_v0),   sigma'_v0(H) = surcharge,        sigma'_h0 = K0 sigma'_v0,
+    d sigma'_v0 / dz = -gamma'(sigma'_v0),   sigma'_v0(H) = surcharge,
 
 integrated from the top down (RK45, rtol 1e-10; exact for constant porosity: sigma'_v0 = surcharge +
-gamma' (H - z)), with the excess pore pressure 0 (hydrostatic).  The initial state balances the self-weight and
+gamma' (H - z)), with the excess pore pressure 0 (hydrostatic); the lateral stress K0 sigma'_v0 it implies does
+not enter the incremental law and is not computed.  The initial state balances the self-weight and
 the surcharge, so the solver (:mod:`continuum.nonlinear`) works with the excess fields: u from the geostatic
 state, p the excess over hydrostatic, and the surface load (a number or a function of t, compressive positive)
 applied at t = 0+.  sigma'_max,0 = the table's preconsolidation stress or OCR unless given.

@@ -148,3 +148,19 @@ def test_bdf2_second_order_smooth_load():
     order = np.log2(np.array(e[:-1]) / np.array(e[1:]))
     # BDF2 (one backward-Euler start step: a local O(dt^2) error, globally still second order)
     assert np.all((order > 1.8) & (order < 3.0)) and order[-1] < 2.5, order
+
+
+def test_layered_column_drained_settlement():
+    """Layers [(z0, z1, table)]: a soft layer under the loaded top on a stiffer bed; each layer takes its own
+    table, so the drained settlement is sum_i int dsigma/E_i over the layer (constant E_i here: q h_i / E_i)."""
+    H, q = 1.0, 5e4
+    soft = StressTable.constant(2e6, 1e-12, k0=0.4)
+    stiff = StressTable.constant(2e7, 1e-12, k0=0.4)
+    c_min = 1e-12 / MU * 2e6
+    T = 5.0 * H ** 2 / c_min                      # U > 1 - 1e-5 (Terzaghi with the slowest c)
+    r = consolidate_column([(0.0, 0.8, stiff), (0.8, 1.0, soft)], H, q, [T], ny=20, self_weight=False,
+                           surcharge_pa=1e4, viscosity_pa_s=MU, dt0=1e-3 * T, dt_max=0.02 * T)
+    exact = q * 0.8 / 2e7 + q * 0.2 / 2e6
+    # linear layers: P2 is exact for the piecewise-linear displacement; drainage incomplete by < 1e-5
+    assert abs(r.settlement[-1] / exact - 1.0) < 1e-4
+    assert r.z_cells.size == 20 and np.all(r.iterations <= 1)
