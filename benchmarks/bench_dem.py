@@ -5,13 +5,16 @@ local damping, random velocities so that contacts evolve), linear spring + Coulo
 a Verlet skin.  For each size: particle-steps and contact-steps per CPU second (process_time) and per wall
 second, serial (1 thread, the fused serial loop) and parallel (numba prange, 1 and 2 threads), speed-up of
 2 threads over the serial run (wall time), bytes per grain (all arrays the simulation holds, contacts included).
-``--million``: a 1 M-disk packing that fits and steps (a few timed steps).  The cached second-run compile time
-is measured in a subprocess that imports grainscale, builds a small simulation and runs one step.
+``--million``: a 1 M-disk packing that fits and steps (a few timed steps).  ``--layers omp,workqueue,tbb``
+(or ``all``): the 2-thread speed-up under each numba threading layer, one subprocess per layer (a layer that
+does not load is reported unavailable).  The cached second-run compile time is measured in a subprocess that
+imports grainscale, builds a small simulation and runs one step.
 
 Bars (issue 3 / BENCHMARKS.md): >= 13.5 M contact-steps per CPU second (5 x Yade's 2.7 M), speed-up >= 1.6 on
 two cores, <= 1 KB per grain, cached compile < 2 s.
 
     python benchmarks/bench_dem.py --sizes 10000,100000 --steps 100 --threads 1,2 [--million]
+    python benchmarks/bench_dem.py --sizes 2000,10000 --steps 200 --repeats 5 --layers all
 
 Prints a table and, as its last line, one JSON object with the figures.
 """
@@ -25,9 +28,10 @@ import subprocess
 import sys
 import time
 
-# OpenMP waiting: grainscale.integrate sets a short bounded spin (GOMP_SPINCOUNT, see the comment there) unless
-# OMP_WAIT_POLICY or GOMP_SPINCOUNT is set; --omp-wait below overrides it for this run.  Effective only before
-# numba's OpenMP layer loads (at the first parallel call, i.e. after the argument parsing in main()).
+# Threading layer and OpenMP waiting: grainscale.threads.choose_layer (called in main() before numba launches its
+# layer) puts omp first and sets a short bounded spin (GOMP_SPINCOUNT) unless OMP_WAIT_POLICY or GOMP_SPINCOUNT
+# is set; --omp-wait below overrides the spin for this run.  --layers compares the layers: numba fixes its layer
+# at the first parallel launch, so each layer runs in its own subprocess with NUMBA_THREADING_LAYER set.
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -36,6 +40,9 @@ from grainscale.integrate import LocalDamping  # noqa: E402
 from grainscale.packing import lattice_packing  # noqa: E402
 from grainscale.simulation import Simulation  # noqa: E402
 from grainscale.state import Grains, PeriodicCell  # noqa: E402
+from grainscale.threads import active_layer, choose_layer  # noqa: E402
+
+LAYERS = ("omp", "workqueue", "tbb")
 
 
 def make_sim(n, parallel, seed=0):
@@ -86,6 +93,35 @@ def compile_time():
     return out[-1]      # (wall s, CPU s) of the cached run
 
 
+def compare_layers(a, layers):
+    """2-thread speed-up per threading layer: this script in a subprocess per layer (NUMBA_THREADING_LAYER)."""
+    out = {}
+    for layer in layers:
+        cmd = [sys.executable, os.path.abspath(__file__), "--sizes", a.sizes, "--steps", str(a.steps),
+               "--repeats", str(a.repeats), "--threads", "2", "--no-compile", "--omp-wait", a.omp_wait]
+        env = dict(os.environ, NUMBA_THREADING_LAYER=layer)
+        r = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        if r.returncode != 0:
+            out[layer] = {"available": False, "error": r.stderr.strip().splitlines()[-1:]}
+            continue
+        f = json.loads(r.stdout.strip().splitlines()[-1])
+        out[layer] = {"available": True, "layer_in_use": f["threading_layer"],
+                      "gomp_spincount": f["gomp_spincount"], "omp_wait_policy": f["omp_wait_policy"],
+                      "sizes": {n: {"serial_ms": o["serial"]["ms_per_step_wall"],
+                                    "parallel2_ms": o["parallel2"]["ms_per_step_wall"],
+                                    "speedup_2_threads": o["speedup_2_threads"],
+                                    "loadavg_1min": o["loadavg_1min"]} for n, o in f["sizes"].items()}}
+    print(f"{'layer':>10} {'in use':>10} {'grains':>8} {'serial ms':>10} {'2-thr ms':>9} {'speed-up':>9}  load (1 min)")
+    for layer, o in out.items():
+        if not o["available"]:
+            print(f"{layer:>10} {'unavailable':>10}  {' '.join(o['error'])}")
+            continue
+        for n, x in o["sizes"].items():
+            print(f"{layer:>10} {o['layer_in_use']:>10} {n:>8} {x['serial_ms']:>10.3f} {x['parallel2_ms']:>9.3f} "
+                  f"{x['speedup_2_threads']:>9.2f}  {', '.join(f'{v:.2f}' for v in x['loadavg_1min'])}")
+    print(json.dumps({"layers": out, "cpu_count_numba": numba.config.NUMBA_NUM_THREADS}))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="10000,100000", help="comma-separated numbers of grains")
@@ -96,17 +132,20 @@ def main(argv=None):
     ap.add_argument("--no-compile", action="store_true", help="skip the cached-compile subprocess")
     ap.add_argument("--omp-wait", default="default", choices=("default", "passive", "active"),
                     help="OpenMP waiting of idle threads: the library default (a short bounded spin, see "
-                         "grainscale.integrate), passive (sleep at once) or active (spin without bound)")
+                         "grainscale.threads), passive (sleep at once) or active (spin without bound)")
+    ap.add_argument("--layers", default="", help="compare numba threading layers (comma-separated, or 'all'): "
+                                                 "2-thread speed-up per layer, one subprocess each")
     a = ap.parse_args(argv)
     if a.omp_wait != "default":       # before numba's OpenMP layer loads (first parallel call)
         os.environ["OMP_WAIT_POLICY"] = a.omp_wait.upper()
         os.environ.pop("GOMP_SPINCOUNT", None)
+    if a.layers:
+        return compare_layers(a, LAYERS if a.layers == "all" else [x for x in a.layers.split(",") if x])
+    choose_layer()                    # before numba.set_num_threads launches the threading layer
     sizes = [int(s) for s in a.sizes.split(",") if s]
     threads = [int(t) for t in a.threads.split(",") if t]
     maxthr = numba.config.NUMBA_NUM_THREADS
     rows, fig = [], {"sizes": {}}
-    fig["omp_wait_policy"] = os.environ.get("OMP_WAIT_POLICY")
-    fig["gomp_spincount"] = os.environ.get("GOMP_SPINCOUNT")
     fig["threading_layer"] = None
     for n in sizes:
         sims = {"serial": (make_sim(n, parallel=False), 0)}
@@ -121,10 +160,7 @@ def main(argv=None):
         bpg_par = max(s.nbytes() for k, (s, _) in sims.items() if k != "serial") / N if len(sims) > 1 \
             else float("nan")
         res, loads = time_steps(sims, a.steps, a.repeats)
-        try:
-            fig["threading_layer"] = numba.threading_layer()
-        except ValueError:
-            pass
+        fig["threading_layer"] = active_layer()
         del sims
         out = {}
         for k, (w, c, nc, ws) in res.items():
@@ -146,10 +182,13 @@ def main(argv=None):
         out["bytes_per_grain_serial"] = bpg
         out["bytes_per_grain_parallel"] = bpg_par
         fig["sizes"][str(N)] = out
-    print(f"{'grains':>8} {'variant':>10} {'ms/step':>9} {'Mpart-st/cpu-s':>15} {'Mcont-st/cpu-s':>15} "
+    fig["omp_wait_policy"] = os.environ.get("OMP_WAIT_POLICY")
+    fig["gomp_spincount"] = os.environ.get("GOMP_SPINCOUNT")
+    print(f"{'grains':>8} {'variant':>10} {'layer':>9} {'ms/step':>9} {'Mpart-st/cpu-s':>15} {'Mcont-st/cpu-s':>15} "
           f"{'Mcont-st/wall-s':>16} {'contacts':>9}")
     for N, k, o in rows:
-        print(f"{N:>8} {k:>10} {o['ms_per_step_wall']:>9.3f} {o['particle_steps_per_cpu_s'] / 1e6:>15.2f} "
+        lay = "-" if k == "serial" else str(fig["threading_layer"])
+        print(f"{N:>8} {k:>10} {lay:>9} {o['ms_per_step_wall']:>9.3f} {o['particle_steps_per_cpu_s'] / 1e6:>15.2f} "
               f"{o['contact_steps_per_cpu_s'] / 1e6:>15.2f} {o['contact_steps_per_wall_s'] / 1e6:>16.2f} "
               f"{o['contacts']:>9}")
     for N, o in fig["sizes"].items():
