@@ -28,7 +28,7 @@ from scipy.spatial import QhullError
 
 from .fluid_effect import FluidEffect
 from .fluid_forces import pressure_forces
-from .pore_network import _finish, _pair_edges, _signed_areas, regular_triangulation
+from .pore_network import _finish, _pair_edges, _signed_areas, regular_triangulation, spatial_order
 
 log = logging.getLogger(__name__)
 
@@ -48,11 +48,41 @@ def build_column_network(pos, radius, width, y_bottom, y_top, band=None, margin=
     rmean = float(radius.mean())
     band = 2.0 * rmean if band is None else float(band)
     margin = 6.0 * rmean + 2.0 * float(radius.max()) if margin is None else float(margin)
+    vwall, vwall_s, bx, by, vrad, gfl = _column_points(pos, radius, W, yb, yt, band)
+    for attempt in range(4):
+        tris, tshift, cen, area = _fold(bx, by, vrad, gfl, W, margin)
+        if abs(area - W * (yt - yb)) <= 1e-9 * W * (yt - yb):
+            if spatial_sort:
+                srt = spatial_order(cen)
+                tris, tshift = tris[srt], tshift[srt]
+            try:
+                throats, boundary = _pair_edges(tris, tshift, spatial_sort)
+                bt, bj = boundary[:, 0], boundary[:, 1]
+                wa = vwall[tris[bt, (bj + 1) % 3]]
+                wb = vwall[tris[bt, (bj + 2) % 3]]
+                if np.all((wa >= 0) & (wa == wb)):
+                    break
+            except ValueError:
+                pass
+        log.info("column network: margin %.3g m too small, doubling", margin)
+        margin *= 2.0
+    else:
+        raise ValueError(f"column network failed to tile the strip of width {W} m between {yb} and {yt} m")
+    edge_wall = np.full((len(tris), 3), -1, dtype=np.int64)
+    edge_wall[bt, bj] = wa
+    vgrain = np.where(vwall < 0, np.arange(len(vwall)), -1).astype(np.int64)
+    return _finish(n, vgrain, vwall, vwall_s, tris, tshift, edge_wall, throats, True,
+                   np.column_stack([bx, by]) if spatial_sort else None)
+
+
+
+def _column_points(pos, radius, W, yb, yt, band):
+    """Base points: grains (x wrapped into [0, W), ``gfl`` the wraps) then wall points on the bottom (2) and top
+    (3) platens at the feet of the grains within ``band``; returns (vwall, vwall_s, x, y, radius, gfl)."""
+    n = len(radius)
     f = pos[:, 0] / W
     fl = np.floor(f)
     fw = f - fl
-    xb = fw * W
-    # wall points: feet of the grains near each platen (fractions s = x / W), duplicates dropped
     vw, vs = [np.full(n, -1)], [np.zeros(n)]
     for w, near in ((2, pos[:, 1] - radius - yb < band), (3, yt - pos[:, 1] - radius < band)):
         s = np.sort(fw[near])
@@ -63,61 +93,38 @@ def build_column_network(pos, radius, width, y_bottom, y_top, band=None, margin=
         vs.append(s)
     vwall = np.concatenate(vw).astype(np.int64)
     vwall_s = np.concatenate(vs)
-    nv = len(vwall)
-    bx = np.where(vwall < 0, np.r_[xb, np.zeros(nv - n)], vwall_s * W)
-    by = np.where(vwall < 0, np.r_[pos[:, 1], np.zeros(nv - n)], np.where(vwall == 2, yb, yt))
-    vrad = np.r_[radius, np.zeros(nv - n)]
-    gfl = np.r_[fl, np.zeros(nv - n)].astype(np.int64)
-    for attempt in range(4):
-        m = min(margin / W, 1.0)
-        ids, sh = [], []
-        for k in (-1, 0, 1):
-            xk = bx / W + k
-            sel = np.nonzero((xk > -m) & (xk < 1.0 + m))[0]
-            ids.append(sel)
-            sh.append(np.full(len(sel), k))
-        ids = np.concatenate(ids)
-        sh = np.concatenate(sh)
-        xy = np.column_stack([bx[ids] + sh * W, by[ids]])
-        try:
-            tr = regular_triangulation(xy, vrad[ids])
-        except QhullError:
-            tr = regular_triangulation(xy, vrad[ids], joggle=True)
-        vt = ids[tr]
-        st = sh[tr]
-        kmin = np.argmin(vt, axis=1)
-        keep = st[np.arange(len(tr)), kmin] == 0
-        tris = vt[keep]
-        tsx = st[keep] - gfl[tris]
-        tshift = np.zeros((len(tris), 3, 2), dtype=np.int64)
-        tshift[:, :, 0] = tsx
-        ok = False
-        sa = _signed_areas(xy, tr[keep])
-        if abs(sa.sum() - W * (yt - yb)) <= 1e-9 * W * (yt - yb) and np.all(sa > 0):
-            if spatial_sort:
-                from .pore_network import spatial_order
-                srt = spatial_order(xy[tr[keep]].mean(axis=1))
-                tris, tshift = tris[srt], tshift[srt]
-            try:
-                throats, boundary = _pair_edges(tris, tshift, spatial_sort)
-                ok = True
-            except ValueError:
-                pass
-        if ok:
-            bt, bj = boundary[:, 0], boundary[:, 1]
-            wa = vwall[tris[bt, (bj + 1) % 3]]
-            wb = vwall[tris[bt, (bj + 2) % 3]]
-            if np.all((wa >= 0) & (wa == wb)):
-                break
-        log.info("column network: margin %.3g m too small, doubling", margin)
-        margin *= 2.0
-    else:
-        raise ValueError(f"column network failed to tile the strip of width {W} m between {yb} and {yt} m")
-    edge_wall = np.full((len(tris), 3), -1, dtype=np.int64)
-    edge_wall[bt, bj] = wa
-    vgrain = np.where(vwall < 0, np.arange(nv), -1).astype(np.int64)
-    return _finish(n, vgrain, vwall, vwall_s, tris, tshift, edge_wall, throats, True,
-                   np.column_stack([bx, by]) if spatial_sort else None)
+    nw = len(vwall) - n
+    bx = np.r_[fw * W, vwall_s[n:] * W]
+    by = np.r_[pos[:, 1], np.where(vwall[n:] == 2, yb, yt)]
+    return vwall, vwall_s, bx, by, np.r_[radius, np.zeros(nw)], np.r_[fl, np.zeros(nw)].astype(np.int64)
+
+
+def _fold(bx, by, vrad, gfl, W, margin):
+    """Triangulate the base points with their x-images within ``margin`` and keep each periodic triangle once
+    (its smallest vertex index in the base image).  Returns (tris, tshift, centroids, total area; NaN when a
+    kept triangle is not positive)."""
+    m = min(margin / W, 1.0)
+    ids, sh = [], []
+    for k in (-1, 0, 1):
+        xk = bx / W + k
+        sel = np.nonzero((xk > -m) & (xk < 1.0 + m))[0]
+        ids.append(sel)
+        sh.append(np.full(len(sel), k))
+    ids = np.concatenate(ids)
+    sh = np.concatenate(sh)
+    xy = np.column_stack([bx[ids] + sh * W, by[ids]])
+    try:
+        tr = regular_triangulation(xy, vrad[ids])
+    except QhullError:
+        tr = regular_triangulation(xy, vrad[ids], joggle=True)
+    vt = ids[tr]
+    st = sh[tr]
+    keep = st[np.arange(len(tr)), np.argmin(vt, axis=1)] == 0
+    tris = vt[keep]
+    tshift = np.zeros((len(tris), 3, 2), dtype=np.int64)
+    tshift[:, :, 0] = st[keep] - gfl[tris]
+    sa = _signed_areas(xy, tr[keep])
+    return tris, tshift, xy[tr[keep]].mean(axis=1), float(sa.sum()) if np.all(sa > 0) else np.nan
 
 
 class ColumnFluid(FluidEffect):

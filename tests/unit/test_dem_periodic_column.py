@@ -34,8 +34,9 @@ def test_dry_column_carries_dead_load_at_rest(column):
     pl.load_pa = BASE + Q
     PC.relax(sim, ratio=1e-3, stress_tol=math.inf)        # stops on the grains' ratio and a platen at rest only
     # at rest the platen's acceleration vanishes: its contact force is the dead load, and the column passes it to
-    # the bottom platen; the residual is the unbalanced force of ~W/d = 10 platen contacts, each below the
-    # stopping ratio 1e-3 of a mean contact force (mean fn ~ q d): 10 * 1e-3 * q d W / (q W) ~ 1e-3, bound 1e-2
+    # the bottom platen.  The residual is of the order of the unbalanced force of the ~W/d = 10 bodies at a platen,
+    # the stopping ratio 1e-3 times a mean contact force (~ q d) each: 10 * 1e-3 * q d / (q W) = 1e-3 of the
+    # load; asserted to 1e-2 (single bodies exceed the mean ratio that the stop criterion bounds)
     s = pl.stress()
     assert s[1] == pytest.approx(BASE + Q, rel=1e-2) and s[0] == pytest.approx(BASE + Q, rel=1e-2)
     assert pl.height < h0                                   # it settled
@@ -95,7 +96,8 @@ def _params_pair(column):
 def test_sealed_column_takes_undrained_pressure(column):
     par, pe = _params_pair(column)
     sim = PC.copy_column(column)
-    res = PC.consolidation_column(sim, Q, FLUID, 8 * par["t_wave_s"], profile_times=[8 * par["t_wave_s"]],
+    # 16 wave transits: the damped loading transient has died out (at 8 it is still ~3e-3 of B q)
+    res = PC.consolidation_column(sim, Q, FLUID, 16 * par["t_wave_s"], profile_times=[16 * par["t_wave_s"]],
                                   slabs=4, top="sealed")
     # mass is conserved in a sealed column: nothing drained
     assert res["drained_volume_m2"] == 0.0
@@ -106,8 +108,9 @@ def test_sealed_column_takes_undrained_pressure(column):
     # carried through B = b M / (b M + E) (dB/B = (1 - B)(db/b - dE/E)), plus the terms the linear storage
     # drops, p / Kf and the relative pore-volume change b eps / phi
     eps = (1.0 - B) * Q / pe["E_oed_pa"]
-    tol = ((1.0 - B) * (abs(pe["E_oed_pa"] / par["E_oed_pa"] - 1.0) + abs(pe["volume_coupling"] /
-           par["volume_coupling"] - 1.0)) + B * Q / FLUID["bulk_modulus"] + pe["volume_coupling"] * eps / pe["porosity"])
+    dE = abs(pe["E_oed_pa"] / par["E_oed_pa"] - 1.0)
+    db = abs(pe["volume_coupling"] / par["volume_coupling"] - 1.0)
+    tol = (1.0 - B) * (dE + db) + B * Q / FLUID["bulk_modulus"] + pe["volume_coupling"] * eps / pe["porosity"]
     assert np.all(np.abs(p / (B * Q) - 1.0) <= tol), (p / (B * Q), tol)
     # the top platen's fluid share of the load is the same B (the fluid pushes it with p W)
     assert res["top_fluid_share"][-1] == pytest.approx(B, rel=tol)
