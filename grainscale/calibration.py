@@ -9,19 +9,22 @@ percent with the rounding.  The fit here matches one robust feature per paramete
 * small-strain feature  ``F_e = ln mean q(eps_k),  eps_k <= elastic_strain``  (default 2e-3): the start of
   the loading curve, set by the contact stiffness (at the quasi-static inertial number I = 1e-3 the first
   per-mille of strain combines the elastic response with the stress wave of the starting walls, impedance
-  ~ sqrt(k_n)), nearly independent of mu: measured ``dF_e/dln k_n ~ 0.3-0.6``, ``dF_e/dln mu ~ 0.1``;
+  ~ sqrt(k_n)), nearly independent of mu: measured ``dF_e/dln k_n ~ 0.3-0.7``, ``dF_e/dln mu ~ 0.1-0.3``;
 * plastic feature  ``F_p = ln mean q(eps_k),  eps_k >= plastic_strain``  (default 1e-2): the mobilised
-  strength, set by mu (``dF_p/dln mu ~ 2-3``); averaging the post-peak points damps their chaotic scatter.
+  strength, set by mu (``dF_p/dln mu ~ 1-3``); averaging the post-peak points damps their chaotic scatter.
 
 The elastic feature pins one stiffness parameter: k_n or k_s/k_n (a deviator curve alone cannot separate the
 two).  The features are matched by a chord (simplified Newton) iteration in log-parameters,
 ``x <- x + G^-1 (F_target - F(x))``, with ``G`` the central-difference Jacobian taken with steps of +-
 ``jacobian_step`` (0.15 in ln: wide enough to average over the small jumps that grain rearrangements put into
-the curve as a parameter changes).  About ten DEM runs per calibration.
+the curve as a parameter changes).  A step is accepted only if it lowers ``max|F - F_target|`` (halved up to
+twice otherwise); where none does, the Jacobian is retaken with 1.5 x wider steps (twice at most).  Stops when
+the residual is below ``ftol`` (2e-3, well under the features' scatter), the step below ``xatol`` or after
+``maxiter`` steps: 10-30 DEM runs per calibration.
 
 Each trial runs the biaxial test on the same packing, first re-equilibrated with the trial contacts to a
-tight tolerance (wall stresses within 1e-3, unbalanced-force ratio below 1e-4): a loose preparation leaves
-residual motions of ~1 kPa that dominate the small-strain feature.
+tight tolerance (wall stresses within 1e-3, unbalanced-force ratio below 1e-4): a loose preparation (1e-2)
+leaves wall-stress errors and residual motions of 1-2 kPa that dominate the small-strain feature.
 
 Reported ``misfit``: the relative RMS misfit of the deviator at the target's strains,
 ``sqrt(mean((q_model - q_target)^2)) / max|q_target|``; ``feature_residual``: ``max|F - F_target|``.
@@ -120,8 +123,8 @@ def _jacobian(features, x, h):
 
 def calibrate(pk: Packing, target_strain, target_q, base: ContactModel, guess: dict,
               fit=("kn", "friction"), confining_pa: float = 1e5, maxiter: int = 12, xatol: float = 0.005,
-              elastic_strain: float = 2e-3, plastic_strain: float = 1e-2, jacobian_step: float = 0.15,
-              **biax) -> CalibrationResult:
+              ftol: float = 2e-3, elastic_strain: float = 2e-3, plastic_strain: float = 1e-2,
+              jacobian_step: float = 0.15, **biax) -> CalibrationResult:
     """Fit the parameters named in ``fit`` (one of kn / ks_ratio, and/or friction), starting from ``guess``,
     by matching the small-strain and plastic features of the target curve (module docstring)."""
     fit = tuple(fit)
@@ -144,21 +147,30 @@ def calibrate(pk: Packing, target_strain, target_q, base: ContactModel, guess: d
 
     x = np.log([guess.get(k, getattr(base, k)) for k in fit])
     f, q = features(x)
-    best = (np.abs(f - f_target).max(), x, f, q)
-    G, stall = _jacobian(features, x, jacobian_step), 0
+    r = np.abs(f - f_target).max()
+    h, G = jacobian_step, _jacobian(features, x, jacobian_step)
     for it in range(maxiter):
-        step = np.clip(np.linalg.solve(G, f_target - f), -0.3, 0.3)   # at most a factor 1.35 per step
-        x = x + step
-        f, q = features(x)
-        r = np.abs(f - f_target).max()
-        log.info("calibration step %d: %s, feature residual %.3g", it, dict(zip(fit, np.exp(x))), r)
-        stall = 0 if r < best[0] else stall + 1
-        best = min(best, (r, x, f, q), key=lambda b: b[0])
-        if np.abs(step).max() < xatol:
+        if r < ftol:
             break
-        if stall == 2:          # no progress: a jump spoilt the Jacobian; take it again at the best point
-            _, x, f, q = best
-            G, stall = _jacobian(features, x, jacobian_step), 0
-    res, x, _, q = best
+        step = np.clip(np.linalg.solve(G, f_target - f), -0.3, 0.3)   # at most a factor 1.35 per step
+        for lam in (1.0, 0.5, 0.25):          # backtracking: accept only a step that lowers the residual
+            try:
+                fn, qn = features(x + lam * step)
+            except Exception as exc:            # an unstable trial point is simply a bad point
+                log.info("calibration trial %s failed: %s", dict(zip(fit, np.exp(x + lam * step))), exc)
+                continue
+            rn = np.abs(fn - f_target).max()
+            if rn < r:
+                break
+        else:                                   # no descent: a jump spoilt the Jacobian; retake it wider
+            if h > 2 * jacobian_step:
+                break
+            h *= 1.5
+            G = _jacobian(features, x, h)
+            continue
+        x, f, q, r = x + lam * step, fn, qn, rn
+        log.info("calibration step %d: %s, feature residual %.3g", it, dict(zip(fit, np.exp(x))), r)
+        if np.abs(lam * step).max() < xatol:
+            break
     misfit = float(np.sqrt(np.mean((q - target_q) ** 2)) / (float(np.abs(target_q).max()) or 1.0))
-    return CalibrationResult(dict(zip(fit, np.exp(x).tolist())), misfit, nev[0], (target_strain, q), float(res))
+    return CalibrationResult(dict(zip(fit, np.exp(x).tolist())), misfit, nev[0], (target_strain, q), float(r))

@@ -1,19 +1,20 @@
 """Calibration recovers known contact parameters from a curve the model itself produced.
 
 Target: the biaxial deviator curve (24 geometric axial strains 2e-4..4e-2) of a 100-grain packing with
-k_n = 1e7 N/m, mu = 0.5; the fit starts 25 % / 20 % off.  ``calibrate`` matches a small-strain feature
+k_n = 1e7 N/m, mu = 0.5; the fit starts 20-25 % off.  ``calibrate`` matches a small-strain feature
 (mean q at eps <= 2e-3, pins k_n) and a plastic feature (mean q at eps >= 1e-2, pins mu); see its module
 docstring.
 
 Tolerances, from the sensitivity of the features and their scatter in this packing (scans of
 k_n = 0.8..1.25e7 x mu = 0.4..0.6, each with three packings perturbed by 1e-12 relative):
-* k_n: the small-strain feature varies as k_n^0.3..0.6, and jumps by up to ~4 % between neighbouring k_n
-  (grain rearrangements during the re-equilibration) -> k_n is resolved to about 0.04 / 0.3 ~ 13 %:
-  tolerance 15 %;
-* mu: the plastic feature varies as mu^2..3, and its chaotic scatter is 5-7 % (1e-12 perturbations; single
-  post-peak points scatter by 5-10 %) -> mu is resolved to about 0.07 / 2 ~ 3.5 %: tolerance 10 %;
-* feature residual at the result: the iteration stops at the chord method's fixed point, where the
-  features agree to within their own scatter (7 %): bound 0.1.
+* k_n: at the small-strain points q varies as k_n^0.25..0.74, with a scatter about that trend of 1.6-3.9 %
+  (grain rearrangements during the re-equilibration, which jump as k_n changes) -> k_n is resolved to
+  0.04 / 0.3 ~ 13 %: tolerance 15 %.  (The features can match at a second point near k_n = 0.9e7, mu = 0.525,
+  which the calibrations started from below reach: inside this resolution.)
+* mu: the plastic feature varies as mu^1..3, its chaotic scatter is 5-7 % (1e-12 perturbations; single
+  post-peak points scatter by 5-10 %) -> mu is resolved to 0.07 / 1 ~ 7 %: tolerance 10 %;
+* feature residual at the result: the iteration stops where the features agree to within their own
+  scatter (<= 7 %): bound 0.1.
 """
 import numpy as np
 import pytest
@@ -48,14 +49,16 @@ def test_recovers_kn_and_friction(setup, tmp_path):
     _check(res)
 
 
-@pytest.mark.parametrize("seed", [1, 2])
-def test_recovery_robust_to_rounding(setup, seed):
+@pytest.mark.parametrize("seed, guess", [(1, {"kn": 1.25e7, "friction": 0.4}),
+                                         (2, {"kn": 0.8e7, "friction": 0.6})])
+def test_recovery_robust_to_rounding(setup, seed, guess):
     """Another host's rounding, emulated: the calibration runs on the packing perturbed by 1e-12 relative
-    (the target stays the unperturbed one), so the chaotic part of every trial curve decorrelates from it."""
+    (the target stays the unperturbed one), so the chaotic part of every trial curve decorrelates from it;
+    started from above and from below the true parameters."""
     base, pk, q = setup
     rng = np.random.default_rng(seed)
     pert = Packing(pk.pos * (1 + 1e-12 * rng.standard_normal(pk.pos.shape)), pk.radius, pk.box, pk.density)
-    res = calibrate(pert, STRAINS, q, base, {"kn": 1.25e7, "friction": 0.4}, samples=400)
+    res = calibrate(pert, STRAINS, q, base, guess, samples=400)
     _check(res)
 
 
