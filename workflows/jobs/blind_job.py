@@ -1,0 +1,278 @@
+"""Job ``blind``: the continuum, fed only by RVE tests, predicts grain-scale consolidation columns it has never seen.
+
+The chain (every measurement lives in ``upscaling``; this module composes the stages and writes the results):
+
+1. ``rve``: the stress-path RVE protocol (``upscaling.stress_path``) on periodic cells of the column's sediment,
+   seeds ``rve_seeds``: K0 loading to sigma'_v,max = base + preload, unloading to the base stress, drained
+   uniaxial-strain increments at ``stress_levels`` levels between the base stress and base + load ->
+   ``/upscaling/tables`` (E_oed, K0, b, phi, M, k with their spreads).
+2. ``boundary``: the compliance of the platen layers (``upscaling.boundary_layers``) on laterally periodic
+   columns of seeds ``boundary_seeds``, other packings than the validation columns.
+3. ``continuum``: the stress-dependent continuum column (``continuum.consolidate_column``) of the layers
+   ``upscaling.handover.column_layers`` builds from 1 and 2, under the step load, from the uniform base stress
+   (no gravity: the grain columns have none); its band carries the seed spread of E_oed and of the boundary ratios
+   (``-1`` / ``+1`` standard deviation of the mean).
+4. ``columns``: grain-scale consolidation columns (``grainscale.periodic_column``) of seeds ``column_seeds``:
+   laterally periodic, a dead load on the top platen, drained top, sealed base; settlement and slab pressures.
+   Their times come from the prediction (Tc of the tables), never from the columns.
+5. the comparison: the mean of the columns and every column against the prediction.
+
+Checks (``/checks``): ``blind_settlement_mean`` = max over the grain record times with Tv >= ``tv_min`` of
+|mean_col s - s_cont| / s_final; ``blind_pressure_mean`` = max over profile times and slabs of |mean_col p - p_cont|
+/ q; ``blind_settlement_worst``, ``blind_pressure_worst``: the same for the worst single column; ``blind_band``:
+the fraction of the columns' settlement records (Tv >= tv_min) inside the continuum's band.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+
+from workflows.jobs.fluid_setup import FLUID, PACKING, SEDIMENT_DAMPING
+from workflows.schema import Key, Section
+
+log = logging.getLogger(__name__)
+
+BLIND = Section("blind", [
+    Key("load_pa", "float", 2e4, "step (dead) load on the top platen, above the base (compaction) stress",
+        unit="Pa", lo=0.0, lo_open=True),
+    Key("preload_ratio", "float", 1.5, "preload above the base stress before the test, in units of load_pa "
+        "(sigma'_v,max = base + ratio x load; the load then stays on the reloading branch when ratio >= 1)",
+        lo=0.0, hi=100.0),
+    Key("column_grains", "int", 1000, "grains of each validation column", lo=100, hi=200000),
+    Key("across_diameters", "float", 20.0, "column width in mean grain diameters", lo=4.0, hi=1000.0),
+    Key("column_seeds", "ints", [100, 101, 102, 103], "packing seeds of the validation columns", lo=0),
+    Key("rve_grains", "int", 1000, "grains of each periodic RVE cell", lo=50, hi=200000),
+    Key("rve_seeds", "ints", [0, 1, 2, 3, 4], "packing seeds of the RVE cells (none a column's)", lo=0),
+    Key("stress_levels", "int", 3, "RVE stress levels from the base stress to base + load", lo=1, hi=20),
+    Key("increment_ratio", "float", 0.5, "RVE drained increment, in units of load_pa / (stress_levels - 1) "
+        "(or of load_pa with one level)", lo=0.0, lo_open=True, hi=2.0),
+    Key("rve_isotropic_ratio", "float", 0.1, "the RVE's isotropic jamming stress over the base stress; the "
+        "rest of the compaction to the base stress is uniaxial (K0), as the columns' platen compaction",
+        lo=0.0, lo_open=True, hi=1.0),
+    Key("boundary_seeds", "ints", [200, 201, 202], "packing seeds of the platen-layer tests (none a column's)",
+        lo=0),
+    Key("boundary_grains", "int", 600, "grains of each platen-layer test column", lo=100, hi=200000),
+    Key("boundary_layer_diameters", "float", 4.0, "thickness of the platen layers in mean grain diameters",
+        lo=1.0, hi=50.0),
+    Key("t_end_tc", "float", 1.0, "duration in units of the predicted H^2 / c", lo=0.0, lo_open=True),
+    Key("records", "int", 200, "settlement records of each grain column", lo=10, hi=100000),
+    Key("profile_tv", "floats", [0.05, 0.1, 0.2, 0.5, 1.0], "times of the pressure profiles (predicted Tv)",
+        lo=0.0, lo_open=True),
+    Key("slabs", "int", 5, "horizontal slabs of the pressure profiles", lo=2, hi=200),
+    Key("tv_min", "float", 0.02, "settlement compared for predicted Tv >= this", lo=0.0),
+    Key("tolerance_mean", "float", 0.02, "tolerance of the columns' mean (fraction of s_final, of the load)",
+        lo=0.0, lo_open=True),
+    Key("tolerance_worst", "float", 0.05, "tolerance of the worst column", lo=0.0, lo_open=True),
+], doc="blind prediction: RVE tables + platen-layer tests -> continuum column vs unseen grain columns")
+
+CONT = Section("continuum", [
+    Key("ny", "int", 40, "cells along the column", lo=2, hi=4096),
+    Key("rtol", "float", 1e-8, "nonlinear (Picard) tolerance of each time step", lo=0.0, lo_open=True, hi=0.1),
+    Key("n_out", "int", 60, "geometric output times of the continuum (plus the profile times)", lo=10, hi=5000),
+    Key("growth", "float", 1.2, "step growth", lo=1.0, hi=2.3),
+], doc="the stress-dependent continuum column (P2-P1, scikit-fem, Picard per step)")
+
+SECTIONS = [PACKING, FLUID, BLIND, CONT]
+REQUIRED = ("packing", "fluid", "blind")
+
+def _task(kind: str, **kw):
+    """One ensemble task of any stage (top-level: picklable for the process pool and Dask)."""
+    if kind == "rve":
+        from upscaling.stress_path import stress_path_sample
+        out = stress_path_sample(**kw)
+        # the per-level history rows (ragged) are the protocol's record, not the tables': kept as its summary
+        hist = out.pop("history")
+        out.pop("history_columns", None)
+        out["history_rows"] = [int(len(h)) for h in hist]
+        return out
+    if kind == "boundary":
+        from upscaling.boundary_layers import boundary_layer_sample
+        return boundary_layer_sample(**kw)
+    if kind == "column":
+        return column_task(**kw)
+    raise ValueError(f"unknown task kind {kind!r}")
+
+
+def column_spec(s: dict) -> dict:
+    """The keyword arguments of ``grainscale.periodic_column.column_packing`` for the scene's sediment."""
+    pk, b = s["packing"], s["blind"]
+    return dict(grains=int(b["column_grains"]), across=float(b["across_diameters"]), radius_m=pk["radius_m"],
+                polydispersity=pk["polydispersity"], normal_stiffness_n_per_m=pk["normal_stiffness_n_per_m"],
+                friction=pk["friction"], density_kg_m3=pk["density_kg_m3"])
+
+
+def fluid_spec(s: dict) -> dict:
+    fl = s["fluid"]
+    return dict(bulk_modulus=fl["bulk_modulus_pa"], viscosity=fl["viscosity_pa_s"],
+                residual_aperture=fl["residual_aperture_m"] or 1e-3 * s["packing"]["radius_m"])
+
+
+def stresses(s: dict) -> dict:
+    pk, b = s["packing"], s["blind"]
+    base = float(pk["compaction_stress_pa"])
+    q = float(b["load_pa"])
+    return dict(base=base, load=q, peak=base + float(b["preload_ratio"]) * q)
+
+
+def column_task(column: dict, seed: int, base_pa: float, peak_pa: float, load_pa: float, fluid: dict,
+                t_end: float, profile_times, slabs: int, records: int) -> dict:
+    """One validation column: prepared as the platen-layer columns (compacted to the base stress, preloaded,
+    unloaded), then consolidated under the step load."""
+    from grainscale.periodic_column import column_packing, consolidation_column, overconsolidate
+
+    t0 = time.perf_counter()
+    sim = column_packing(**dict(column, compaction_stress_pa=base_pa), seed=int(seed))
+    overconsolidate(sim, base_pa, peak_pa)
+    pl = sim.effects[0]
+    H, W = float(pl.height), float(pl.width)
+    out = consolidation_column(sim, load_pa, fluid, t_end, profile_times=profile_times, slabs=slabs,
+                               records=records)
+    out.update(height_m=H, width_m=W, seed=int(seed), n_grains=int(sim.grains.n),
+               column_wall_s=time.perf_counter() - t0)
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ stages
+def _stage(ctx, state, name, fn):
+    if name in state:
+        log.info("blind: stage %s restored from the checkpoint", name)
+        return state[name]
+    t0 = time.perf_counter()
+    state[name] = fn()
+    state.setdefault("wall", {})[name] = time.perf_counter() - t0
+    ctx.checkpoint_save(state)
+    return state[name]
+
+
+def _ensemble(ctx, tasks):
+    from workflows.ensemble import run_ensemble
+    return run_ensemble(_task, tasks, scheduler=ctx.scheduler, progress=ctx.progress)
+
+
+def rve_levels(s: dict) -> tuple[np.ndarray, float]:
+    st, n = stresses(s), int(s["blind"]["stress_levels"])
+    levels = np.linspace(st["base"], st["base"] + st["load"], n) if n > 1 else np.array([st["base"]])
+    step = st["load"] / (n - 1) if n > 1 else st["load"]
+    return levels, float(s["blind"]["increment_ratio"]) * step
+
+
+def stage_upscaling(ctx) -> dict:
+    """RVE tables and platen-layer tests, in one ensemble (they are independent)."""
+    from upscaling.stress_path import SedimentPreparation
+
+    s = ctx.scene
+    b, st = s["blind"], stresses(s)
+    prep = SedimentPreparation.from_packing_section(s["packing"], damping=SEDIMENT_DAMPING,
+                                                    placement_fraction=0.45)
+    levels, inc = rve_levels(s)
+    fl = fluid_spec(s)
+    from dataclasses import asdict
+    rve = [dict(kind="rve", prep=asdict(prep), n_grains=int(b["rve_grains"]), seed=int(sd),
+                stress_levels_pa=levels.tolist(), increment_pa=inc, preconsolidation_pa=st["peak"],
+                isotropic_pa=float(b["rve_isotropic_ratio"]) * st["base"],
+                fluid={"bulk_modulus": fl["bulk_modulus"], "viscosity": fl["viscosity"],
+                       "residual_aperture": fl["residual_aperture"]}, branches=("reloading", "unloading"))
+           for sd in b["rve_seeds"]]
+    col = dict(column_spec(s), grains=int(b["boundary_grains"]))
+    bnd = [dict(kind="boundary", column=col, seed=int(sd), base_pa=st["base"], peak_pa=st["peak"],
+                load_pa=st["load"], thickness_diameters=float(b["boundary_layer_diameters"]))
+           for sd in b["boundary_seeds"]]
+    out = _ensemble(ctx, rve + bnd)
+    return {"rve": _as_dict(out[:len(rve)]), "boundary": _as_dict(out[len(rve):])}
+
+
+def _as_dict(items: list) -> dict:
+    """A list as a dict keyed by position (the checkpoint stores nested dicts of arrays)."""
+    return {str(i): v for i, v in enumerate(items)}
+
+
+def _as_list(d: dict) -> list:
+    return [d[k] for k in sorted(d, key=int)]
+
+
+def materials(s: dict, up: dict):
+    """The RVE tables (summary and continuum table) and the platen-layer summary of the upscaling stage."""
+    from upscaling.boundary_layers import summarize_boundary_layers
+    from upscaling.tables import summarize_stress_path, to_stress_table
+
+    tables = summarize_stress_path(up["rve"])
+    return tables, to_stress_table(tables, source="blind RVE tables"), summarize_boundary_layers(up["boundary"])
+
+
+def predicted_height(s: dict, table) -> float:
+    """Column height of ``column_grains`` grains ``across_diameters`` wide at the RVE's porosity (base stress):
+    used only to schedule the columns before they exist."""
+    pk, b, st = s["packing"], s["blind"], stresses(s)
+    R, poly = float(pk["radius_m"]), float(pk["polydispersity"])
+    solid = int(b["column_grains"]) * math.pi * R * R * (1.0 + poly ** 2 / 3.0)
+    phi = float(table.properties(np.array([st["base"]]), np.array([st["peak"]]))["porosity"][0])
+    return solid / (1.0 - phi) / (2.0 * R * float(b["across_diameters"]))
+
+
+def stage_columns(ctx, sched: dict) -> list:
+    s = ctx.scene
+    b, st = s["blind"], stresses(s)
+    tasks = [dict(kind="column", column=column_spec(s), seed=int(sd), base_pa=st["base"], peak_pa=st["peak"],
+                  load_pa=st["load"], fluid=fluid_spec(s), t_end=float(sched["t_end_s"]),
+                  profile_times=[float(t) for t in sched["profile_time_s"]], slabs=int(b["slabs"]),
+                  records=int(b["records"])) for sd in b["column_seeds"]]
+    return _as_dict(_ensemble(ctx, tasks))
+
+
+def stage_prediction(ctx, table, bl: dict, cols: list, sched: dict) -> dict:
+    """The continuum at the columns' mean height (the problem's geometry, as a bed's thickness is; their
+    material is never read), output at the columns' record and profile times."""
+    from upscaling.handover import column_prediction
+
+    s = ctx.scene
+    b, st, cfg = s["blind"], stresses(s), s["continuum"]
+    H = float(np.mean([c["height_m"] for c in cols]))
+    t_end = max(float(np.asarray(c["time_s"])[-1]) for c in cols)
+    Tc = sched["Tc_s"] * (H / sched["height_m"]) ** 2
+    # geometric output times (the settlement is smooth in log t; the comparison interpolates onto the records)
+    t_out = np.geomspace(min(1e-4 * Tc, 0.5 * float(np.min(cols[0]["time_s"][1:]))), t_end, int(cfg["n_out"]))
+    return column_prediction(table, bl, H, st["load"], st["base"], st["peak"], t_out, sched["profile_time_s"],
+                             int(b["slabs"]), cfg, viscosity_pa_s=s["fluid"]["viscosity_pa_s"])
+
+
+def _check_seed_sets(b: dict) -> None:
+    sets = {k: set(int(x) for x in b[k]) for k in ("column_seeds", "rve_seeds", "boundary_seeds")}
+    if len(sets["column_seeds"]) < 1:
+        raise ValueError("[blind] column_seeds = []: expected at least one validation column")
+    for other in ("rve_seeds", "boundary_seeds"):
+        common = sets["column_seeds"] & sets[other]
+        if common:
+            raise ValueError(f"[blind] column_seeds and {other} share {sorted(common)}: expected disjoint seeds "
+                             f"(a blind prediction uses no packing of the columns it is compared with)")
+
+
+def validate(scene: dict) -> None:
+    _check_seed_sets(scene["blind"])
+
+
+def run(ctx) -> None:
+    s = ctx.scene
+    _check_seed_sets(s["blind"])
+    state = ctx.checkpoint_load() or {}
+    up = _stage(ctx, state, "upscaling", lambda: stage_upscaling(ctx))
+    up = {k: _as_list(v) for k, v in up.items()}
+    tables, table, bl = materials(s, up)
+    from upscaling.handover import schedule
+
+    b, st = s["blind"], stresses(s)
+    H_pred = predicted_height(s, table)
+    sched = schedule(table, H_pred, st["base"], st["peak"], s["fluid"]["viscosity_pa_s"],
+                     b["t_end_tc"], b["profile_tv"], s["continuum"]["n_out"])
+    sched["height_m"] = H_pred
+    cols = _as_list(_stage(ctx, state, "columns", lambda: stage_columns(ctx, sched)))
+    pred = stage_prediction(ctx, table, bl, cols, sched)          # deterministic and cheap: recomputed on resume
+    from workflows.jobs.blind_results import write_results
+    write_results(ctx, tables, bl, up, sched, pred, cols, {k: float(v) for k, v in state.get("wall", {}).items()})
+
+
+def report(h5, rep) -> None:
+    from workflows.jobs.blind_results import report as _report
+    _report(h5, rep)
