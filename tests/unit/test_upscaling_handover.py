@@ -27,7 +27,7 @@ def test_piecewise_layer_moduli_recover_a_three_layer_column():
 
 def test_boundary_summary_has_nan_spread_for_one_seed_and_sample_std_for_more():
     s = [dict(seed=1, r_bottom=0.6, r_top=0.9, E_bottom_pa=3e6, E_interior_pa=5e6, E_top_pa=4.5e6,
-              E_column_pa=4.6e6, thickness_m=8e-4)]
+              E_column_pa=4.6e6, thickness_m=8e-4, solid_fraction=0.82, k0=0.6)]
     one = summarize_boundary_layers(s)
     assert one["r_bottom"] == 0.6 and np.isnan(one["r_bottom_std"])
     two = summarize_boundary_layers(s + [dict(s[0], seed=2, r_bottom=0.8)])
