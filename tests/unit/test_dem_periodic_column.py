@@ -143,3 +143,46 @@ def test_drained_column_settles_to_dry_settlement(column):
     assert np.all(np.diff(s) >= -1e-3 * s_dry)
     # the quasi-static condition the scene was built with: consolidation time >> wave transit
     assert par["Tc_over_t_wave"] > 5
+
+
+def _terzaghi_slab(tv, z0, z1, terms=400):
+    """Terzaghi's p / p0 averaged over heights [z0, z1] H above the sealed base, drained at the top:
+    p / p0 = sum 2 / M sin(M xi) exp(-M^2 Tv), M = (2m + 1) pi / 2, xi = 1 - z (depth below the drained top)."""
+    a, b = 1.0 - z1, 1.0 - z0
+    s = 0.0
+    for m in range(terms):
+        M = (2 * m + 1) * math.pi / 2
+        s += 2 / M * (math.cos(M * a) - math.cos(M * b)) / (M * (b - a)) * math.exp(-M * M * tv)
+    return s
+
+
+def test_drained_column_early_pressure_is_undrained(column):
+    from workflows.jobs.multiscale_columns import layer_moduli
+
+    par0 = PC.measure_parameters(column, Q, FLUID)
+    # viscosity raised so that Tc = 400 wave transits: at Tv = 0.03 the loading transient (12 transits) is over
+    # while the drainage front is still ~2 sqrt(Tv) H = 0.35 H below the top
+    fluid = dict(FLUID, viscosity=FLUID["viscosity"] * 400 * par0["t_wave_s"] / par0["Tc_s"])
+    q_eff = (1.0 - par0["B"]) * Q                      # the skeleton's share of an undrained step
+    pe = PC.measure_parameters(column, q_eff, fluid)
+    # the undrained region is the bottom of the column, whose stiffness differs from the column's mean: the
+    # sampling noise of the packing.  B of the bottom half and quarter from the layer moduli of the same dry step
+    c = PC.copy_column(column)
+    pl = c.effects[0]
+    y0, h0 = c.grains.pos[:, 1].copy(), pl.height
+    pl.load_pa += q_eff
+    PC.relax(c)
+    r_med = float(np.median(c.grains.radius))
+    E_b = [pe["E_oed_pa"]] + [layer_moduli(y0 - pl.y[0], c.grains.pos[:, 1] - y0, h0, h0 - pl.height, q_eff, n,
+                                           r_med)[0] for n in (2, 4)]
+    bM = pe["volume_coupling"] * pe["M_pa"]
+    Bs = [bM / (bM + E) for E in E_b]
+    tv = 0.03
+    res = PC.consolidation_column(PC.copy_column(column), Q, fluid, tv * pe["Tc_s"], profile_times=[tv * pe["Tc_s"]],
+                                  slabs=4)
+    p_base = res["pressure_profiles_pa"][-1][0] / Q
+    terz = _terzaghi_slab(tv, 0.0, 0.25)              # drainage has barely reached the bottom slab
+    # tolerance of B itself as in the sealed test: the storage terms the linear theory drops
+    eps = q_eff / pe["E_oed_pa"]
+    tol = pe["B"] * Q / fluid["bulk_modulus"] + pe["volume_coupling"] * eps / pe["porosity"]
+    assert min(Bs) * terz * (1 - tol) <= p_base <= max(Bs) * (1 + tol), (p_base, Bs, terz)
