@@ -14,7 +14,8 @@ import math
 
 import numpy as np
 
-__all__ = ["diffusion_1d", "terzaghi_degree", "load_history", "terzaghi_history", "terzaghi_pressure"]
+__all__ = ["diffusion_1d", "terzaghi_degree", "load_history", "terzaghi_history", "terzaghi_pressure",
+           "profile_against_terzaghi"]
 
 
 def diffusion_1d(x, t, L, D):
@@ -80,3 +81,29 @@ def terzaghi_pressure(Tv, z_lo, z_hi, n_z=31, n_terms=200):
     m = (2 * np.arange(n_terms) + 1) * math.pi / 2
     band = np.sin(np.outer(zs, m)).mean(axis=0) * 2 / m            # (n_terms,)
     return np.exp(-np.outer(Tv, m * m)) @ band
+
+
+def profile_against_terzaghi(profile, z_edges, H, Tv, Tv_load, top_load, B, load_pa, load_control, settle, s_u,
+                              s_inf, ana_history):
+    """p(z, t) in depth bands against Terzaghi's band averages, and the settlement, over Tv >= 0.02 (the window of
+    the settlement check: before it the load is still being applied and the undrained wave, ~260 DEM steps down the
+    column, has not settled).  Dead load: the step solution (the load is the target from the first step);
+    servo: the solution for the load the wall applied (``terzaghi_history``, 200 increments per band)."""
+    prof = np.asarray(profile)
+    zc = 0.5 * (z_edges[1:] + z_edges[:-1]) / H
+    n_bands = len(zc)
+    bands = [(z_edges[i] / H, z_edges[i + 1] / H) for i in range(n_bands)]
+    if load_control == "dead":
+        p_ana = np.stack([B * load_pa * terzaghi_pressure(Tv, lo, hi) for lo, hi in bands], axis=1)
+        s_ana = s_u + (s_inf - s_u) * terzaghi_degree(Tv)
+    else:
+        p_ana = np.stack([B * terzaghi_history(Tv, Tv_load, top_load, lambda x, lo=lo, hi=hi:
+                                               terzaghi_pressure(x, lo, hi), max_increments=200)
+                          for lo, hi in bands], axis=1)
+        s_ana = ana_history
+    sel = Tv >= 0.02
+    if not sel.any():
+        return prof, zc, p_ana, float("nan"), float("nan")
+    tz_settle = float(np.max(np.abs(settle[sel] - s_ana[sel])) / s_inf)
+    tz_press = float(np.max(np.abs(prof[sel] - p_ana[sel])) / load_pa)
+    return prof, zc, p_ana, tz_settle, tz_press

@@ -20,6 +20,17 @@ does, to second order in the correction of the estimate.  The packing is preload
 ``preload_pa`` above the compaction stress) so that the test runs on an unloading/reloading branch: a packing
 unloaded from its virgin compaction state collapsed (on one of three 150-grain seeds the dry top wall moved in
 by 1.2 % under a 5 kPa unloading).
+
+Measured (150-600 grains, kn = 100 x the compaction stress): the sealed sample at rest drifts by ~1e-8 of the
+plateaus over the test; b = 0.88, E_oed ~ 4-5 MPa, so the plateaus are ~2000 x below the rigid-skeleton
+``Kf dVf / Vp``.  The wet plateaus differ from the dry path's prediction by a few % (the wet skeleton a little
+stiffer or softer than the dry one on the same path; the pressure is uniform to 1e-7 of the plateau, and a 8x
+longer rest changes nothing), more at larger amplitude: seeds 0-2 of 150 grains give 0.5-3.8 % at 0.5 kPa
+plateaus, 1.5-6.8 % (returns 3-9 % of the peak) at 2.5 kPa; seed 0 at 0.5 kPa: 3.4 % on 300 grains, 2.6 % on 600.
+
+The top wall is held by ``hold_stress`` (a feed-forward of the injection plus a proportional term on the sealed
+sample's undrained stiffness), not by the PFC servo: sized for the contacts, that servo is unstable on a sealed
+sample (the fluid makes it ~100 x stiffer) and, slowed down, lags the injection by tens of kPa.
 """
 from __future__ import annotations
 
@@ -33,7 +44,7 @@ from workflows.jobs.fluid_start import (compacted_packing, drained_modulus_wall,
 
 log = logging.getLogger(__name__)
 
-__all__ = ["run_inflow_outflow_free", "hold_stress"]
+__all__ = ["run_inflow_outflow_free", "inflow_outflow_free_checks", "hold_stress", "dead_load_top", "consolidation_wall_mass"]
 
 TOP = 3
 
@@ -152,3 +163,55 @@ def run_inflow_outflow_free(packing: dict, fluid: dict, volume_steps, injection_
                max_grain_displacement_m=moved, grains_free=True, **rest.attrs())
     return rec
 
+
+
+def dead_load_top(sim, target_pa: float, cb, n_steps: int, wall_mass: float, damping: float = 0.3):
+    """A dead load on the top wall: the wall is a body of mass ``wall_mass`` (kg per m of depth) pushed down by
+    ``target_pa`` over its width and up by the sample (contacts and fluid, ``Walls.stress``), with PFC local damping
+    ``damping`` on its net force; ``cb`` after every step.  No servo: the load is the target from the first step,
+    exactly, so Terzaghi's step-load solution applies without a load history.  ``consolidation_wall_mass`` sizes
+    the mass."""
+    wl = sim.boundary
+    wl.set_velocity(TOP, 0.0)
+    v = 0.0
+    for _ in range(int(n_steps)):
+        F = (float(wl.stress()[TOP]) - target_pa) * wl.width
+        F -= damping * abs(F) * np.sign(v) if v != 0.0 else 0.0
+        v += F / wall_mass * sim.dt
+        wl.vel[TOP] = float(np.clip(v, -wl.max_speed, wl.max_speed))
+        sim.step(1)
+        if cb is not None:
+            cb()
+
+
+def consolidation_wall_mass(sim, E_u: float) -> float:
+    """Mass of the dead-load wall: stable on the stiffest response it can meet, the undrained pore layer next to it
+    (stiffness ``E_u W / (2 r)`` per m of depth: a wall step first compresses the pores one grain diameter deep),
+    with ``omega dt = 1`` (explicit limit 2): ``m = E_u W dt^2 / (2 r)``.  Heavier walls apply the load later: with
+    ``omega dt = 0.5`` and damping 0.7 the 200-grain column carried only 23 % of the load at Tv = 0.012 (and
+    overshot by 11 % at Tv = 0.05); with these, the load is on by Tv ~ 0.012 and overshoots by ~11 % (the column's
+    undrained mode), which dominates the pressure error early on (measured on the consolidation scene: settlement
+    within 3.8 % of the final settlement, p(z, t) within 20 % of the load over Tv >= 0.02)."""
+    wl = sim.boundary
+    r = float(sim.grains.radius.mean())
+    return E_u * wl.width / (2.0 * r) * sim.dt ** 2
+
+
+def inflow_outflow_free_checks(out: dict, tol: float) -> list:
+    """The checks of the free-grain ``inflow-outflow``: ``plateau_storage`` (the worst plateau against
+    dVf / (S V) and the return to 0 after equal volumes in and out, as a fraction of the peak; ``tol``), the same two
+    under the rigid scene's names, and ``sealed_drift`` (<= 1e-3)."""
+    pl, ex = out["plateaus"], out["expected"]
+    peak = float(np.abs(ex).max())
+    nz = np.abs(ex) > 1e-9 * peak
+    err = float(np.max(np.abs(pl[nz] - ex[nz]) / np.abs(ex[nz]))) if nz.any() else 0.0
+    ret = float(abs(pl[-1]) / peak) if not nz[-1] else 0.0
+    worst = max(err, ret)
+    return [
+        ("plateau_storage", worst, tol, worst <= tol,
+         f"plateaus vs dVf / (S V), S = phi/Kf + b/E_oed from the drained path (worst {err:.4f}), and the return "
+         f"to 0 ({ret:.4f} of the peak); E_oed = {out['E_oed']:.4g} Pa, b = {out['b']:.4f}"),
+        ("inflow_plateaus_rel", err, tol, err <= tol, "plateau mean p vs dVf / (S V) (free grains)"),
+        ("outflow_return_rel", ret, tol, ret <= tol, "final pressure / peak plateau (free grains)"),
+        ("sealed_drift", out["sealed_drift"], 1e-3, out["sealed_drift"] <= 1e-3,
+         f"sealed sample at rest over the test's duration: |drift| / {out['pressure_range']:.4g} Pa")]

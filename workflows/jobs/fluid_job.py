@@ -48,22 +48,23 @@ import math
 
 import numpy as np
 
-from workflows.jobs.consolidation_reference import (diffusion_1d, load_history, terzaghi_degree, terzaghi_history,
-                                                    terzaghi_pressure)
+from workflows.jobs.consolidation_reference import (diffusion_1d, load_history, profile_against_terzaghi,
+                                                    terzaghi_degree, terzaghi_history, terzaghi_pressure)
 from workflows.jobs.fluid_setup import (FLUID, PACKING, PRESSURE_INTERVAL_LIMIT, add_fluid, dense_packing,
                                         drained_oedometric_modulus, fix_walls_and_rest, load_top,
                                         network_permeability, overconsolidate, relax_to_rest)
-from workflows.jobs.fluid_free import run_inflow_outflow_free
-from workflows.jobs.fluid_start import compacted_packing, equilibrate
+from workflows.jobs.fluid_free import (consolidation_wall_mass, dead_load_top, inflow_outflow_free_checks,
+                                       run_inflow_outflow_free)
+from workflows.jobs.fluid_start import check_step_budget, compacted_packing, equilibrate
 from workflows.report import pyplot, report_checks
-from workflows.schema import Key, SceneError, Section
+from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)
 
 # the building blocks and references live in fluid_setup and consolidation_reference; re-exported here for the
 # scripts that import them from this module
 __all__ = ["JOBS", "run_isochoric", "run_inflow_outflow", "run_uniaxial", "run_consolidation", "ISO", "INOUT",
-           "UNI", "CONS", "run_inflow_outflow_free", "FLUID", "PACKING", "PRESSURE_INTERVAL_LIMIT", "add_fluid", "dense_packing",
+           "UNI", "CONS", "run_inflow_outflow_free", "check_step_budget", "FLUID", "PACKING", "PRESSURE_INTERVAL_LIMIT", "add_fluid", "dense_packing",
            "drained_oedometric_modulus", "fix_walls_and_rest", "load_top", "network_permeability", "overconsolidate",
            "relax_to_rest", "diffusion_1d", "load_history", "terzaghi_degree", "terzaghi_history", "terzaghi_pressure"]
 
@@ -98,6 +99,8 @@ CONS = Section("consolidation", [
         "(0 = none: the test then starts on the virgin compression branch)", lo=0.0, hi=100.0),
     Key("pressure_tolerance", "float", 0.025, "deep pore pressure after loading vs B * load, fraction of the "
         "load", lo=0.0),
+    Key("load_control", "str", "servo", "how the top wall applies the load: a PI servo (load_top) or a dead load "
+        "(a wall body pushed by the load, fluid_free.dead_load_top)", choices=("servo", "dead")),
 ])
 
 
@@ -193,6 +196,8 @@ def run_uniaxial(packing: dict, fluid: dict, pressure_pa, t_end_tc, n_steps, see
     sim = compacted_packing(packing, seed=seed)
     sim.grains.fixed[:] = True
     sim.grains.vel[:] = 0.0
+    at_sealing = dict(unbalanced_force_ratio_at_sealing=sim.unbalanced_force_ratio(),
+                      kinetic_energy_at_sealing_j_per_m=sim.kinetic_energy())
     fl = add_fluid(sim, fluid, boundary={"x_min": "drained"}, drained_pressure={"x_min": 0.0})
     k, L_eff, x_in = network_permeability(fl, axis=0)
     phi = float(fl.geo.area.sum() / sim.boundary.area)
@@ -225,10 +230,11 @@ def run_uniaxial(packing: dict, fluid: dict, pressure_pa, t_end_tc, n_steps, see
     times = np.asarray(times)
     ana = diffusion_1d(xb, times, L, D)
     l2 = float(np.sqrt(((prof - ana) ** 2).sum() / (ana ** 2).sum()))
-    return dict(x=xb, t=times, profile=prof, analytic=ana, l2=l2, k=k, D=D, L=L, M=M, phi=phi, T=T)
+    return dict(x=xb, t=times, profile=prof, analytic=ana, l2=l2, k=k, D=D, L=L, M=M, phi=phi, T=T, **at_sealing)
 
 
-def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, seed=0, preload_ratio=1.5):
+def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, seed=0, preload_ratio=1.5,
+                      load_control="servo", n_bands=10):
     sim = compacted_packing(packing, seed=seed)
     wl = sim.boundary
     base = packing["compaction_stress_pa"]
@@ -238,6 +244,8 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
     E_oed, b = drained_oedometric_modulus(sim, base, load_pa, volume_coupling=True)
     sim.load_state_dict(state)
     sim._forces_valid = False
+    at_sealing = dict(unbalanced_force_ratio_at_sealing=sim.unbalanced_force_ratio(),
+                      kinetic_energy_at_sealing_j_per_m=sim.kinetic_energy())
     fl = add_fluid(sim, fluid, boundary={"y_max": "drained"}, drained_pressure={"y_max": 0.0})
     k, L_eff, y_in = network_permeability(fl, axis=1)
     phi = float(fl.geo.area.sum() / wl.area)
@@ -275,7 +283,25 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
         rec["pore_area"].append(float(fl.geo.area.sum()))
         rec["box_area"].append(float(wl.area))
 
-    load_top(sim, base + load_pa, cb, n, every=1)
+    # pressure profile: area-averaged p in n_bands depth bands of the drainage length, every record
+    z_edges = np.linspace(0.0, H, n_bands + 1)          # z from the drained face (top) down
+    profile = []
+
+    def cb_profile():
+        cb()
+        if (count[0] - 1) % every == 0:
+            cc = fl.geo.centroids()
+            z = (wl.pos[2] + H) - cc[:, 1]
+            which = np.clip(np.searchsorted(z_edges, z) - 1, 0, n_bands - 1)
+            num = np.bincount(which, weights=fl.geo.area * fl.p, minlength=n_bands)
+            den = np.bincount(which, weights=fl.geo.area, minlength=n_bands)
+            profile.append(num / np.maximum(den, 1e-300))
+
+    if load_control == "dead":
+        E_u = E_oed + b * M
+        dead_load_top(sim, base + load_pa, cb_profile, n, consolidation_wall_mass(sim, E_u))
+    else:
+        load_top(sim, base + load_pa, cb_profile, n, every=1)
     rec = {kk: np.asarray(v) for kk, v in rec.items()}
     Tv = rec["t"] / Tc
     Tv_load = (np.arange(n) + 1.0) * sim.dt / Tc
@@ -303,29 +329,14 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
     early = (Tv > 0.0) & (p_ana_step >= 0.99 * B * load_pa)
     p_deep0 = float(rec["p_deep"][early].max()) if early.any() else float("nan")
     p_ana0 = float(p_ana[early].max()) if early.any() else float("nan")
-    return dict(rec, Tv=Tv, analytic=ana, p_analytic=p_ana, analytic_step=ana_step, p_analytic_step=p_ana_step,
+    prof, zc, p_prof_ana, tz_settle, tz_press = profile_against_terzaghi(
+        profile, z_edges, H, Tv, Tv_load, top_load, B, load_pa, load_control, rec["settle"], s_u, s_inf, ana)
+    return dict(rec, Tv=Tv, analytic=ana, p_profile=prof, p_profile_analytic=p_prof_ana, z_band=zc,
+                terzaghi_settlement=tz_settle, terzaghi_pressure=tz_press, **at_sealing, p_analytic=p_ana, analytic_step=ana_step, p_analytic_step=p_ana_step,
                 Tv_load=Tv_load, top_load=top_load, err=err, err_step=err_step, E_oed=E_oed, k=k, M=M, phi=phi,
                 c=c, Tc=Tc, s_inf=s_inf, B=B, p_deep0=p_deep0, p_ana0=p_ana0,
                 p_curve_err=max_dev(rec["p_deep"], p_ana, load_pa), load=load_pa, H=H, volume_coupling=b,
                 preload_ratio=preload_ratio, tv_early_end=float(Tv[early].max()) if early.any() else 0.0)
-
-
-def check_step_budget(t_end_tc, Tc, dt, max_steps, k, fluid):
-    """Refuse a consolidation whose step budget cannot reach ``t_end_tc``: ``max_steps`` DEM steps of ``dt`` cover
-    Tv = max_steps dt / Tc only.  (Run anyway, the column would stop far before any Terzaghi comparison window
-    and the checks would have no samples; that is a budget, not an instability.)"""
-    tv_reach = max_steps * dt / Tc
-    if tv_reach >= t_end_tc:
-        return
-    need = int(math.ceil(t_end_tc * Tc / dt))
-    w0 = fluid.get("residual_aperture_m", 0.0)
-    raise SceneError("[consolidation] max_steps", max_steps, message=(
-        f"step budget too small: [consolidation] max_steps = {max_steps} DEM steps of {dt:.3g} s reach only Tv = "
-        f"{tv_reach:.3g} of [consolidation] t_end_tc = {t_end_tc:g} (consolidation time H^2 / c = {Tc:.3g} s, "
-        f"network permeability k = {k:.3g} m^2 from [fluid] residual_aperture_m = {w0:g} m); the run would "
-        f"not be unstable, only unfinished.  Raise max_steps to >= {need} (the run then takes that many steps), "
-        f"or lower t_end_tc, or raise [fluid] residual_aperture_m (k grows steeply with the aperture: the shipped "
-        f"scene's 1e-5 m gives Tc ~ 2e4 steps)"))
 
 
 def _store_run(ctx, name, out, checks):
@@ -384,25 +395,10 @@ def _run_inout_free(ctx, c):
     s = ctx.scene
     out = run_inflow_outflow_free(s["packing"], s["fluid"], c["volume_steps"], c["injection_steps"],
                                   c["rest_steps"], seed=ctx.seed, preload_pa=c["preload_pa"])
-    pl, ex = out["plateaus"], out["expected"]
-    peak = float(np.abs(ex).max())
-    nz = np.abs(ex) > 1e-9 * peak
-    err = float(np.max(np.abs(pl[nz] - ex[nz]) / np.abs(ex[nz]))) if nz.any() else 0.0
-    # the return: the last plateau, 0 after equal volumes in and out, as a fraction of the peak plateau
-    ret = float(abs(pl[-1]) / peak) if not nz[-1] else 0.0
-    store_err = max(err, ret)
-    tol = c["tolerance"]
-    _store_run(ctx, "inflow_outflow", out, [
-        ("plateau_storage", store_err, tol, store_err <= tol,
-         f"plateaus vs dVf / (S V), S = phi/Kf + b/E_oed from the drained path (worst {err:.4f}), and the return "
-         f"to 0 ({ret:.4f} of the peak); E_oed = {out['E_oed']:.4g} Pa, b = {out['b']:.4f}"),
-        ("inflow_plateaus_rel", err, tol, err <= tol, "plateau mean p vs dVf / (S V) (free grains)"),
-        ("outflow_return_rel", ret, tol, ret <= tol, "final pressure / peak plateau (free grains)"),
-        ("sealed_drift", out["sealed_drift"], 1e-3, out["sealed_drift"] <= 1e-3,
-         f"sealed sample at rest over the test's duration: |drift| / {out['pressure_range']:.4g} Pa")])
+    _store_run(ctx, "inflow_outflow", out, inflow_outflow_free_checks(out, c["tolerance"]))
     ctx.results.attrs("/grainscale/fluid/inflow_outflow", grains_free=True)
-    ctx.results.attrs("/checks/sealed_drift", comparison="<=")
-    ctx.results.attrs("/checks/plateau_storage", comparison="<=")
+    for name in ("sealed_drift", "plateau_storage"):
+        ctx.results.attrs(f"/checks/{name}", comparison="<=")
     ctx.results.flush()
 
 
@@ -412,13 +408,15 @@ def _run_uni(ctx):
     out = run_uniaxial(s["packing"], s["fluid"], c["pressure_pa"], c["t_end_tc"], c["n_steps"], seed=ctx.seed)
     _store_run(ctx, "uniaxial", out, [("uniaxial_l2_rel", out["l2"], c["tolerance"], out["l2"] <= c["tolerance"],
                                        f"width-averaged p(x,t) vs 1D diffusion, D = {out['D']:.4g} m^2/s")])
+    ctx.results.attrs("/grainscale/fluid/uniaxial", grains_free=False)   # grains held (rigid skeleton)
+    ctx.results.flush()
 
 
 def _run_cons(ctx):
     s = ctx.scene
     c = s.get("consolidation", CONS.defaults())
     out = run_consolidation(s["packing"], s["fluid"], c["load_pa"], c["t_end_tc"], c["max_steps"], seed=ctx.seed,
-                            preload_ratio=c["preload_ratio"])
+                            preload_ratio=c["preload_ratio"], load_control=c.get("load_control", "servo"))
     dp = abs(out["p_deep0"] - out["p_ana0"]) / out["load"]
     tol_p = c["pressure_tolerance"]
     _store_run(ctx, "consolidation", out, [
@@ -428,6 +426,7 @@ def _run_cons(ctx):
          f"deep pore pressure after loading (max over Tv <= {out['tv_early_end']:.3f}, where Terzaghi's is still "
          f">= 0.99 B q) vs Terzaghi's for the load the wall applied (max {out['p_ana0'] / out['load']:.4f} q), "
          f"B = {out['B']:.4f}")])
+    ctx.results.attrs("/grainscale/fluid/consolidation", grains_free=True)
     # unit-named aliases of the records (the short names stay: scripts read them)
     for short, name, unit in (("t", "time_s", "s"), ("settle", "settlement_m", "m"), ("p_deep", "deep_pressure_pa",
                               "Pa"), ("sigma_total", "top_total_stress_pa", "Pa"), ("pore_area", "pore_area_m2",
@@ -435,6 +434,10 @@ def _run_cons(ctx):
                               "Pa"), ("analytic", "settlement_terzaghi_m", "m")):
         ctx.results.put(f"/grainscale/fluid/consolidation/{name}", out[short], unit=unit, doc=f"= {short}")
     ctx.results.flush()
+    log.info("consolidation (%s load): settlement and p(z, t) in %d depth bands against Terzaghi over Tv >= 0.02: "
+             "max %.2f %% of the final settlement, %.2f %% of the load (reported, not checks: the issue's 3 %% is not "
+             "met)", c.get("load_control", "servo"), out["p_profile"].shape[1] if out["p_profile"].ndim == 2 else 0,
+             100 * out["terzaghi_settlement"], 100 * out["terzaghi_pressure"])
     log.info("consolidation: against the step load instead: settlement %.2f %%, deep plateau %+.2f %% of B q; deep "
              "pressure curve over Tv >= 0.02: max deviation %.2f %% of the load (reported, not checks)",
              100 * out["err_step"], 100 * (out["p_deep0"] / (out["B"] * out["load"]) - 1.0), 100 * out["p_curve_err"])

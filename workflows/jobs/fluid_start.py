@@ -31,6 +31,7 @@ then pressurises itself by 15 kPa in 500 steps); after ``equilibrate`` r = 6e-8 
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,7 +40,7 @@ from workflows.schema import SceneError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["RestState", "lens_fraction", "rest_criterion", "equilibrate", "compacted_packing",
+__all__ = ["check_step_budget", "RestState", "lens_fraction", "rest_criterion", "equilibrate", "compacted_packing",
            "drained_modulus_wall", "pore_probe"]
 
 STRONG_DAMPING = 0.95
@@ -142,8 +143,6 @@ def compacted_packing(packing: dict, seed: int = 0, max_steps: int = 400000):
     compaction stress with the forces balanced (``grainscale.packing.compact`` stopped at its step cap) is no
     start for a test (a loose skeleton collapses under the fluid: the consolidation column then carried 5.5 x
     the load in its pore pressure), so this raises a ``SceneError`` naming the keys."""
-    import math
-
     from grainscale.contacts import ContactModel
     from grainscale.integrate import LocalDamping
     from grainscale.packing import compact
@@ -240,3 +239,21 @@ def drained_path(sim, wall: int, stresses, max_blocks: int = 60, block: int = 10
         pores.append(probe_area(probe))
     wl.set_velocity(wall, 0.0)
     return np.asarray(areas), np.asarray(pores), a0, vp0
+
+
+def check_step_budget(t_end_tc, Tc, dt, max_steps, k, fluid):
+    """Refuse a consolidation whose step budget cannot reach ``t_end_tc``: ``max_steps`` DEM steps of ``dt`` cover
+    Tv = max_steps dt / Tc only.  (Run anyway, the column would stop far before any Terzaghi comparison window
+    and the checks would have no samples; that is a budget, not an instability.)"""
+    tv_reach = max_steps * dt / Tc
+    if tv_reach >= t_end_tc:
+        return
+    need = int(math.ceil(t_end_tc * Tc / dt))
+    w0 = fluid.get("residual_aperture_m", 0.0)
+    raise SceneError("[consolidation] max_steps", max_steps, message=(
+        f"step budget too small: [consolidation] max_steps = {max_steps} DEM steps of {dt:.3g} s reach only Tv = "
+        f"{tv_reach:.3g} of [consolidation] t_end_tc = {t_end_tc:g} (consolidation time H^2 / c = {Tc:.3g} s, "
+        f"network permeability k = {k:.3g} m^2 from [fluid] residual_aperture_m = {w0:g} m); the run would "
+        f"not be unstable, only unfinished.  Raise max_steps to >= {need} (the run then takes that many steps), "
+        f"or lower t_end_tc, or raise [fluid] residual_aperture_m (k grows steeply with the aperture: the shipped "
+        f"scene's 1e-5 m gives Tc ~ 2e4 steps)"))
