@@ -44,7 +44,8 @@ from workflows.jobs.fluid_start import (compacted_packing, drained_modulus_wall,
 
 log = logging.getLogger(__name__)
 
-__all__ = ["run_inflow_outflow_free", "inflow_outflow_free_checks", "hold_stress", "dead_load_top", "consolidation_wall_mass"]
+__all__ = ["run_inflow_outflow_free", "inflow_outflow_free_checks", "hold_stress", "dead_load_top",
+           "consolidation_wall_mass"]
 
 TOP = 3
 
@@ -83,7 +84,9 @@ def _predict(sim, fluid, volume_steps, vp, phi, ramp_steps=0):
     cum = np.cumsum(np.asarray(volume_steps, float) * vp)
     state = sim.state_dict()
     damping = sim.damping
-    sim.damping = LocalDamping(0.7, reference=fluid.get("damping_reference", "neighbours"))  # the test damping; the dry skeleton's damping (as in the drained step of dense_packing)
+    # the test's damping (relative to the neighbours): with PFC's (rest) the dry path matched the wet one worse
+    # (on one 150-grain sample: 5.9 % against 3.8 % on the outflow plateau)
+    sim.damping = LocalDamping(0.7, reference=fluid.get("damping_reference", "neighbours"))
     s_top = float(wl.stress()[TOP])
     E0, b0 = drained_modulus_wall(sim, TOP, -0.02 * s_top)
     sim.load_state_dict(state)
@@ -100,7 +103,8 @@ def _predict(sim, fluid, volume_steps, vp, phi, ramp_steps=0):
     E_k = np.where(nz, -p_est / np.where(nz, strain, 1.0), E0)
     b_k = np.where(nz, (pores - vp0) / np.where(nz, areas - a0, 1.0), b0)
     pred = np.where(nz, cum / (V * (phi / kf + s)), 0.0)
-    return dict(drained_box_area=areas - a0, drained_pore_area=pores - vp0, expected=pred, expected_single_step=cum / (V * S0), E_oed=E0, b=b0, E_oed_stages=E_k, b_stages=b_k,
+    return dict(drained_box_area=areas - a0, drained_pore_area=pores - vp0, expected=pred,
+                expected_single_step=cum / (V * S0), E_oed=E0, b=b0, E_oed_stages=E_k, b_stages=b_k,
                 storage=S0, storage_stages=phi / kf + s, expected_rigid=kf * cum / vp)
 
 
@@ -159,7 +163,8 @@ def run_inflow_outflow_free(packing: dict, fluid: dict, volume_steps, injection_
     rec = {k: np.asarray(v) for k, v in rec.items()}
     moved = float(np.sqrt(((sim.grains.pos - pos0) ** 2).sum(1)).max())
     rec.update(pred, plateaus=np.asarray(plateaus), plateau_box_area=np.asarray(box_pl),
-               plateau_pore_area=np.asarray(pore_pl), plateau_spread=np.asarray(spread), phi=phi, sealed_drift=drift, pressure_range=p_range,
+               plateau_pore_area=np.asarray(pore_pl), plateau_spread=np.asarray(spread), phi=phi, sealed_drift=drift,
+               pressure_range=p_range,
                max_grain_displacement_m=moved, grains_free=True, **rest.attrs())
     return rec
 

@@ -64,7 +64,8 @@ log = logging.getLogger(__name__)
 # the building blocks and references live in fluid_setup and consolidation_reference; re-exported here for the
 # scripts that import them from this module
 __all__ = ["JOBS", "run_isochoric", "run_inflow_outflow", "run_uniaxial", "run_consolidation", "ISO", "INOUT",
-           "UNI", "CONS", "run_inflow_outflow_free", "check_step_budget", "FLUID", "PACKING", "PRESSURE_INTERVAL_LIMIT", "add_fluid", "dense_packing",
+           "UNI", "CONS", "run_inflow_outflow_free", "check_step_budget", "FLUID", "PACKING",
+           "PRESSURE_INTERVAL_LIMIT", "add_fluid", "dense_packing",
            "drained_oedometric_modulus", "fix_walls_and_rest", "load_top", "network_permeability", "overconsolidate",
            "relax_to_rest", "diffusion_1d", "load_history", "terzaghi_degree", "terzaghi_history", "terzaghi_pressure"]
 
@@ -111,7 +112,6 @@ def run_isochoric(packing: dict, fluid: dict, stages_pa, steps_per_stage, seed=0
     p_range = float(np.max(np.abs(stages_pa)))
     rest = equilibrate(sim, float(fluid["bulk_modulus_pa"]), p_range,
                        damping_reference=fluid.get("damping_reference", "neighbours"))
-    s0 = wl.stress().copy()
     fl = add_fluid(sim, fluid)
     # the sealed sample at rest over the test's duration: its pressure must stay within 1e-3 of the stages' range
     p_hold = fl.mean_pressure()
@@ -332,7 +332,8 @@ def run_consolidation(packing: dict, fluid: dict, load_pa, t_end_tc, max_steps, 
     prof, zc, p_prof_ana, tz_settle, tz_press = profile_against_terzaghi(
         profile, z_edges, H, Tv, Tv_load, top_load, B, load_pa, load_control, rec["settle"], s_u, s_inf, ana)
     return dict(rec, Tv=Tv, analytic=ana, p_profile=prof, p_profile_analytic=p_prof_ana, z_band=zc,
-                terzaghi_settlement=tz_settle, terzaghi_pressure=tz_press, **at_sealing, p_analytic=p_ana, analytic_step=ana_step, p_analytic_step=p_ana_step,
+                terzaghi_settlement=tz_settle, terzaghi_pressure=tz_press, **at_sealing, p_analytic=p_ana,
+                analytic_step=ana_step, p_analytic_step=p_ana_step,
                 Tv_load=Tv_load, top_load=top_load, err=err, err_step=err_step, E_oed=E_oed, k=k, M=M, phi=phi,
                 c=c, Tc=Tc, s_inf=s_inf, B=B, p_deep0=p_deep0, p_ana0=p_ana0,
                 p_curve_err=max_dev(rec["p_deep"], p_ana, load_pa), load=load_pa, H=H, volume_coupling=b,

@@ -22,7 +22,8 @@ the test's duration (creep stops where the forces balance):
 ``equilibrate`` reaches it in two phases: strong local damping (a = 0.95, reference rest; the walls as the test
 has them) until the ratio is 10 x below the bound, then ``settle_steps`` steps at the test's own damping (the
 coupled runs take the damping relative to the neighbours, which releases collective motion the strong damping
-held), checked again; the pair is repeated (at most ``rounds`` times) until the bound holds.  Both figures are returned as reached (``unbalanced_force_ratio_at_sealing``,
+held), checked again; the pair is repeated (at most ``rounds`` times) until the bound holds.  Both figures are
+returned as reached (``unbalanced_force_ratio_at_sealing``,
 ``kinetic_energy_at_sealing_j_per_m``, the latter before the velocities are zeroed); a start that misses the
 bound is logged as a warning naming what was reached, and the test's ``sealed_drift`` check measures the
 drift itself.  On a 150-grain packing of the fluid scenes ``dense_packing`` leaves r = 5e-4 (a sealed sample
