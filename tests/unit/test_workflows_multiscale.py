@@ -271,3 +271,19 @@ def test_rve_parameters_feed_one_modulus_and_record_what_they_feed():
     _, sol, settle, s_final = mc.continuum_column(used, 2e4, cfg, times=np.array([0.0, 0.1 * Tc, 20 * Tc]))
     assert s_final == pytest.approx(2e4 * 0.01 / 7e6, rel=1e-12)
     assert settle[-1] == pytest.approx(s_final, rel=1e-6)
+
+
+def test_check_rejects_a_missing_packing_file_before_any_stage(tmp_path):
+    # check and run share the job's validate(): a missing [multiscale] packing_file is found before the first
+    # physics step, and run leaves no output folder behind
+    with pytest.raises(ValueError, match=r"\[multiscale\] packing_file = 'nope.h5'"):
+        api.check_scene("multiscale", {"multiscale": {"packing_file": "nope.h5"}})
+    with pytest.raises(ValueError, match="packing_file"):
+        api.run_scene("multiscale", tmp_path / "out", {"multiscale": {"packing_file": "nope.h5"}}, progress=False)
+    assert not (tmp_path / "out").exists()
+
+
+def test_blind_scene_refuses_shared_seeds():
+    # a blind prediction uses no packing of the columns it is compared with: shared seeds are an input error
+    with pytest.raises(ValueError, match=r"\[blind\] column_seeds and rve_seeds share \[100\]"):
+        api.check_scene("blind", {"blind": {"rve_seeds": [0, 100]}})

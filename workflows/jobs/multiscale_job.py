@@ -382,13 +382,24 @@ def _xdmf(ctx, cont):
             w.write_data(float(t), point_data={"pressure": cont["pressure"][i], "displacement": u})
 
 
-def _scene_file_path(ctx, name):
+def validate(scene: dict) -> None:
+    """Before any stage: the user's packing file exists (``[multiscale] packing_file``)."""
+    f = scene["multiscale"].get("packing_file", "")
+    if f:
+        path = _scene_file_path(scene, f)
+        if not path.exists():
+            raise ValueError(f"[multiscale] packing_file = {f!r}: no such file ({str(path)!r}); expected an HDF5 "
+                             f"packing (grainscale.io.save_packing), relative paths beside the scene file")
+
+
+def _scene_file_path(ctx_or_scene, name):
     from pathlib import Path
 
+    scene = ctx_or_scene if isinstance(ctx_or_scene, dict) else ctx_or_scene.scene
     p = Path(name)
     if p.is_absolute() and p.exists():
         return p
-    origin = ctx.scene["run"].get("origin", "")
+    origin = scene["run"].get("origin", "")
     if origin and not origin.startswith("builtin:") and (Path(origin).parent / p).exists():
         return Path(origin).parent / p
     if p.exists():
