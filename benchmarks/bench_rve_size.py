@@ -30,7 +30,8 @@ QUANT = (("reloading", "constrained_modulus_pa", "E_oed reload (Pa)"),
          ("unloading", "constrained_modulus_pa", "E_oed unload (Pa)"),
          ("virgin", "constrained_modulus_pa", "E_oed virgin (Pa)"),
          ("reloading", "k0", "K0 reload"), ("virgin", "k0", "K0 virgin"),
-         ("reloading", "storage_factor", "b reload"), ("reloading", "porosity", "porosity"),
+         ("reloading", "storage_factor", "b reload"), ("reloading", "storage_factor_undrained", "b sealed step"),
+         ("reloading", "skempton_b_measured", "B sealed step"), ("reloading", "porosity", "porosity"),
          ("reloading", "kxx", "k_xx (m^2)"), ("reloading", "kyy", "k_yy (m^2)"))
 
 

@@ -27,16 +27,19 @@ Increments at the state (drained: dry rigid grains), a stress step ``d sigma'_v 
   ``FluidEffect`` fills), the network rebuilt at both states (``V_p = A - A_solid + A_lens`` does not depend on the
   triangulation, so ``b = 1 - dA_lens/dA``),
 * Biot modulus of the rigid-grain fluid model ``M = Kf / phi`` (``phi = V_p / A``, EQUATIONS.md),
-* undrained Skempton coefficient under uniaxial strain of that model, from the formula (not a sealed test):
-  the stress side carries the full pore pressure (chord rule, ``alpha = 1``) while a strain ``eps`` expels
-  ``b eps`` of fluid, so ``p = b M eps``, ``d sigma = E_oed eps + p`` and
+* undrained Skempton coefficient under uniaxial strain of that model: the stress side carries the full pore
+  pressure (chord rule, ``alpha = 1``) while a strain ``eps`` expels ``b eps`` of fluid, so ``p = b M eps``,
+  ``d sigma = E_oed eps + p`` and
 
       B = b M / (E_oed + b M)
 
-  (``workflows.jobs.multiscale_columns.derived``; the continuum column takes the equivalent Biot material
+  (as ``workflows.jobs.multiscale_columns.derived``; the continuum column takes the equivalent Biot material
   ``alpha = 1``, ``M' = b M``, ``k' = k / b``).  A symmetric Biot material with ``alpha = b`` would give
-  ``B = b M / (E_oed + b^2 M) -> 1/b > 1`` for ``M >> E_oed``, which rigid grains cannot do; the shortfall
-  1 - b is the O(sqrt(p/kn)) undrained deficit of ``upscaling.rve`` (13 % at kn/p = 100),
+  ``B = b M / (E_oed + b^2 M) -> 1/b > 1`` for ``M >> E_oed``, which rigid grains cannot do.  Also measured by
+  a sealed step (:func:`undrained_increment`, ``skempton_b_measured`` = dp / d sigma_yy of a 1e-6 strain with
+  the pore fluid): 0.99936-0.99941 against the formula's 0.99946-0.99952 (150-1000 grains; 1 - B is set by the
+  small-strain modulus, ~20 % above the increment's), and its ``dp / (M eps)`` equals the drained b within
+  0.3 % (1000 grains; 0-2 % at 200).  The shortfall 1 - b is the O(sqrt(p/kn)) undrained deficit of ``upscaling.rve`` (13 % at kn/p = 100),
 * the permeability tensor of the state (``upscaling.permeability.packing_permeability``, the column's residual
   aperture).
 
@@ -73,12 +76,13 @@ from .rve_setup import (RVESettings, _newton_stress, _ramp, cell_stress, clone, 
 log = logging.getLogger(__name__)
 
 __all__ = ["SedimentPreparation", "StressPathSettings", "prepare_sediment", "uniaxial_to",
-           "oedometric_increment", "state_properties", "stress_path_sample", "make_stress_path_tasks",
+           "oedometric_increment", "undrained_increment", "state_properties", "stress_path_sample", "make_stress_path_tasks",
            "run_stress_path_ensemble", "BRANCHES", "QUANTITIES"]
 
 BRANCHES = ("reloading", "unloading", "virgin")
 QUANTITIES = ("effective_stress_pa", "constrained_modulus_pa", "k0", "dk0", "storage_factor", "porosity",
-              "biot_modulus_pa", "skempton_b", "permeability_m2", "preconsolidation_pa", "solid_fraction")
+              "biot_modulus_pa", "skempton_b", "skempton_b_measured", "storage_factor_undrained", "permeability_m2",
+              "preconsolidation_pa", "solid_fraction")
 
 
 @dataclass(frozen=True)
@@ -140,7 +144,7 @@ class StressPathSettings:
     the target taken per correction), ``max_step`` (largest stress change of one correction, relative to the
     current stress: a K0 loading from an isotropic state stiffens 3-fold as the lateral stress builds up, and a
     longer step overshoots), ``max_strain`` (largest strain of one correction: an unjammed start has no
-    modulus to go by)."""
+    modulus to go by), ``undrained_strain`` (vertical strain of the sealed step)."""
     stress_rtol: float = 0.005
     increment_rtol: float = 0.05
     relax_tol: float = 1e-5
@@ -149,6 +153,7 @@ class StressPathSettings:
     approach: float = 0.8
     max_step: float = 0.25
     max_strain: float = 2e-3
+    undrained_strain: float = 1e-6
 
     def __post_init__(self):
         for name, lo, hi in (("stress_rtol", 0, 0.2), ("increment_rtol", 0, 0.5), ("relax_tol", 0, 0.1),
@@ -156,6 +161,8 @@ class StressPathSettings:
             v = getattr(self, name)
             if not (lo < v <= hi):
                 raise ValueError(f"StressPathSettings.{name} = {v}; expected {lo} < {name} <= {hi}")
+        if not (0 < self.undrained_strain <= 1e-3):
+            raise ValueError(f"StressPathSettings.undrained_strain = {self.undrained_strain}; expected (0, 1e-3]")
         if not (0 < self.approach <= 1 and 0 < self.max_step <= 1 and 0 < self.max_strain <= 0.05):
             raise ValueError(f"StressPathSettings approach = {self.approach}, max_step = {self.max_step}, "
                              f"max_strain = {self.max_strain}; expected (0, 1], (0, 1] and (0, 0.05]")
@@ -279,11 +286,34 @@ def oedometric_increment(sim, increment_pa: float, ps: StressPathSettings) -> di
             "steps": info["steps"]}
 
 
+def undrained_increment(sim, strain: float, fluid: dict, ps: StressPathSettings) -> dict:
+    """A sealed (undrained) uniaxial-strain step of vertical strain ``strain`` (compression positive) on a clone
+    of ``sim`` with the pore fluid (``grainscale.fluid_effect.FluidEffect``, the quasi-static viscosity of
+    ``upscaling.rve``): ``B = dp / d sigma_yy`` (total stress) and the undrained storage factor ``dp / (M eps)``,
+    M = Kf/phi, to compare with the drained b of the pore areas."""
+    from .rve import _fluid_factory, _quasi_static_kw
+
+    # the pressure solved every step: a pressure held over several steps gains energy in this stiff coupling
+    # (Kf / kn ~ 200; fluid_setup.PRESSURE_INTERVAL_LIMIT)
+    kw = _quasi_static_kw(sim, {"bulk_modulus": fluid["bulk_modulus"], "pressure_every": 1,
+                                "residual_aperture": fluid["residual_aperture"]})
+    s = clone(sim, effects=_fluid_factory(kw)())
+    fl = s.effects[0]
+    s.dt = min(s.dt, fl.stable_dt(s, safety=0.3))      # the fluid stiffens the coupled step (Kf >> kn here)
+    relax(s, ps.relax_tol, 100, 50000)
+    s0, p0, phi = float(cell_stress(s)[1, 1]), fl.mean_pressure(), pore_porosity(s, fl)
+    _ramp(s, np.diag([0.0, -float(strain)]), max(100, int(math.ceil(abs(strain) / ps.strain_rate))))
+    relax(s, ps.relax_tol, 100, 50000)
+    dp, ds = fl.mean_pressure() - p0, float(cell_stress(s)[1, 1]) - s0
+    return {"skempton_b_measured": dp / ds, "storage_factor_undrained": dp / (fl.kf / phi * float(strain))}
+
+
 def _branch_entry(sim, increment_pa, ps, fluid, sigma_max) -> dict:
     out = state_properties(sim, fluid["viscosity"], fluid["residual_aperture"], fluid["bulk_modulus"])
     out.update(oedometric_increment(sim, increment_pa, ps))
     bM = out["storage_factor"] * out["biot_modulus_pa"]
     out["skempton_b"] = bM / (out["constrained_modulus_pa"] + bM)
+    out.update(undrained_increment(sim, ps.undrained_strain, fluid, ps))
     out["preconsolidation_pa"] = float(sigma_max)
     return out
 

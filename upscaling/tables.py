@@ -10,7 +10,9 @@ same names; n stress levels, dim = 2):
 * ``storage_factor`` (n): b, pore area lost per unit volumetric strain,
 * ``porosity`` (n): network pore area / cell area; ``solid_fraction`` (n): grain area / cell area,
 * ``biot_modulus_pa`` (n): ``M = Kf / phi`` (rigid grains),
-* ``skempton_b`` (n): ``B = b M / (E_oed + b M)`` (uniaxial strain, the formula of ``upscaling.stress_path``),
+* ``skempton_b`` (n): ``B = b M / (E_oed + b M)`` (uniaxial strain, the formula of ``upscaling.stress_path``);
+  ``skempton_b_measured`` (n): dp / d sigma_yy of a sealed 1e-6 strain step; ``storage_factor_undrained`` (n):
+  its dp / (M eps),
 * ``permeability_m2`` (n, dim, dim); ``target_stress_pa`` (n): the requested levels,
 
 each with a ``*_std`` twin (sample standard deviation over seeds, ddof = 1; 0 for one seed).  Group attrs:
@@ -28,7 +30,8 @@ __all__ = ["StressPathTables", "summarize_stress_path", "write_stress_tables", "
            "to_stress_table", "TABLE_NAMES", "SUBGROUPS"]
 
 TABLE_NAMES = ("effective_stress_pa", "constrained_modulus_pa", "k0", "dk0", "storage_factor", "porosity",
-               "solid_fraction", "biot_modulus_pa", "skempton_b", "permeability_m2")
+               "solid_fraction", "biot_modulus_pa", "skempton_b", "skempton_b_measured", "storage_factor_undrained",
+               "permeability_m2")
 SUBGROUPS = ("virgin", "unloading")       # the reloading branch is the top level
 UNITS = {"effective_stress_pa": "Pa", "constrained_modulus_pa": "Pa", "biot_modulus_pa": "Pa",
          "permeability_m2": "m^2", "target_stress_pa": "Pa"}

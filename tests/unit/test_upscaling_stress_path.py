@@ -97,6 +97,13 @@ def test_reloading_stiffer_than_virgin(samples):
         for b in ("reloading", "virgin"):
             assert 0 < s[b]["storage_factor"][0] < 1
             assert 0 < s[b]["skempton_b"][0] < 1
+        # the sealed step: the grain model's B is below 1 (alpha = 1: 1 - B = E/(E + b M), not the symmetric
+        # alpha = b form's B = 1/b > 1); E is there the small-strain modulus of a 1e-6 step, between the
+        # increment's and twice it on a reloading branch, so 1 - B lies within a factor 2 of the formula's.  Its
+        # pore pressure per strain, b_u M, again has 0 < b_u < 1 (the lenses grow)
+        r = s["reloading"]
+        assert 1 - 2 * (1 - r["skempton_b"][0]) < r["skempton_b_measured"][0] < 1
+        assert 0 < r["storage_factor_undrained"][0] < 1
         k = s["reloading"]["permeability_m2"][0]
         assert np.all(np.linalg.eigvalsh(k) > 0)
 
