@@ -30,6 +30,8 @@ RUN_SECTION = Section(
         Key("seed", "int", 0, "random seed for everything stochastic in the run", lo=0),
         Key("report", "bool", True, "write OUT/report/index.html"),
         Key("checkpoint_every_s", "float", 60.0, "wall-clock seconds between checkpoints", unit="s", lo=0.0),
+        Key("extends", "str", "", "'' = none; else a built-in scene name or a .toml path (relative: beside this "
+            "file) whose sections this scene starts from, key by key overridden by its own"),
     ],
     doc="what runs, and how it is named and seeded",
 )
@@ -58,8 +60,33 @@ def load_scene(scene: str | Path | None) -> tuple[dict, str]:
 
     ``scene`` is a path to a TOML file, the name of a built-in scene, or None for the default scene.
     """
-    if scene is None:
-        scene = DEFAULT_SCENE
+    raw, origin = _load_one(DEFAULT_SCENE if scene is None else scene)
+    return _extended(raw, origin, depth=0), origin
+
+
+def _extended(raw: dict, origin: str, depth: int) -> dict:
+    """``raw`` on top of the scene its ``[run] extends`` names (recursively): sections merged key by key."""
+    base_name = raw.get("run", {}).get("extends", "")
+    if not base_name:
+        return raw
+    if depth >= 8:
+        raise SceneError("[run] extends", base_name, "a chain of at most 8 scenes without a cycle")
+    ref = Path(base_name)
+    if ref.suffix == ".toml" and not ref.is_absolute() and not origin.startswith("builtin:"):
+        ref = Path(origin).parent / ref
+    base, base_origin = _load_one(str(ref) if ref.suffix == ".toml" else base_name)
+    base = _extended(base, base_origin, depth + 1)
+    merged = copy.deepcopy(base)
+    for sec, values in raw.items():
+        if isinstance(values, dict):
+            merged.setdefault(sec, {}).update(values)
+        else:
+            merged[sec] = values
+    merged["run"].pop("extends", None)
+    return merged
+
+
+def _load_one(scene: str | Path) -> tuple[dict, str]:
     path = Path(scene)
     if path.suffix == ".toml" or path.exists():
         if not path.exists():
