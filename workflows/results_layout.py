@@ -26,7 +26,14 @@ __all__ = ["REDUCED", "layout", "results_markdown", "parse_results_markdown", "f
 # datasets it writes: the layout test runs these (tests/unit/test_workflows_results_layout.py)
 REDUCED: dict[str, dict] = {
     "biaxial": {"packing": {"grains": 120}, "biaxial": {"cycles": [0.004, 0.002, 0.006], "samples": 20}},
+    "blind": {"blind": {"column_grains": 120, "across_diameters": 6.0, "column_seeds": [100, 101], "rve_grains": 60,
+                        "rve_seeds": [0, 1], "boundary_grains": 120, "boundary_seeds": [200, 201],
+                        "boundary_layer_diameters": 2.0, "stress_levels": 2, "t_end_tc": 0.3,
+                        "profile_tv": [0.05, 0.1, 0.3], "records": 20},
+              "continuum": {"ny": 10, "n_out": 12}},
     "consolidation": {"packing": {"grains": 100}, "consolidation": {"t_end_tc": 0.3}},
+    "consistency": {"packing": {"grains": 100}, "continuum": {"ny": 10},
+                    "multiscale": {"t_end_tc": 0.3, "profile_tv": [0.05, 0.1, 0.3]}},
     "cost-accuracy": {"packing": {"grains": 60}, "continuum": {"ny": 5},
                       "cost_accuracy": {"pressure_every": [1], "continuum_ny": [5, 3], "continuum_growth": [2.2],
                                         "parameter_grains": [40], "parameter_seeds": [1]},

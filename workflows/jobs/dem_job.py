@@ -223,7 +223,7 @@ def _lw_check(ctx, name, lw, ws):
     rel = max(abs(lw[k, k] - ws[k, k]) / abs(ws[k, k]) for k in range(2))
     # Love-Weber equals the wall stress within 1 % in a static packing (issue 3)
     ctx.results.check(name, float(rel), 0.01, bool(rel < 0.01),
-                      "max relative difference of the diagonal Love-Weber and wall stresses")
+                      "max relative difference of the diagonal Love-Weber and wall stresses", comparison="<")
 
 
 def _energy(ctx, sim):
@@ -355,7 +355,8 @@ def _biaxial(ctx, bar) -> None:
                 peak_deviator_pa=res.peak_deviator_pa, peak_friction_angle_deg=res.peak_friction_angle_deg)
     # the servo keeps the confining stress: mean lateral stress within 2 % of the target over the test
     dev = float(np.abs(res.lateral_stress_pa[1:] / b["confining_stress_pa"] - 1).mean())
-    store.check("dem_biaxial_confinement", dev, 0.02, bool(dev < 0.02), "mean relative error of sigma_xx")
+    store.check("dem_biaxial_confinement", dev, 0.02, bool(dev < 0.02), "mean relative error of sigma_xx",
+                comparison="<")
     _write_state(ctx, sim, "final")
     _energy(ctx, sim)
     store.flush()
@@ -452,7 +453,7 @@ def _oedometer(ctx, bar) -> None:
     # (any granular soil; Terzaghi, Peck & Mesri 1996)
     if math.isfinite(res.recompression_index):
         store.check("dem_oedometer_cc_gt_cr", res.compression_index - res.recompression_index, 0.0,
-                    bool(res.compression_index > res.recompression_index), "Cc - Cr")
+                    bool(res.compression_index > res.recompression_index), "Cc - Cr", comparison=">")
     # final equilibrium at the last level before the stress check (tighter than the level tolerance)
     from grainscale.packing import compact
     compact(sim, float(o["stresses_pa"][-1]), mode="vertical", tol=0.005, ratio_tol=1e-3,

@@ -348,7 +348,7 @@ def _store_run(ctx, name, out, checks):
         elif isinstance(v, (int, float, np.floating, np.integer)):
             store.attrs(f"/grainscale/fluid/{name}", **{k: float(v)})
     for c in checks:
-        store.check(*c)
+        store.check(*c, comparison="<=")
     store.flush()
 
 
