@@ -19,7 +19,7 @@ from .schema import Key, REQUIRED, SceneError, Section, validate_section
 __all__ = ["RUN_SECTION", "DEFAULT_SCENE", "builtin_scenes", "load_scene", "resolve_scene", "apply_overrides",
            "scene_description"]
 
-DEFAULT_SCENE = "multiscale"
+DEFAULT_SCENE = "blind"
 
 RUN_SECTION = Section(
     "run",

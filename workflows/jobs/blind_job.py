@@ -49,8 +49,10 @@ BLIND = Section("blind", [
     Key("stress_levels", "int", 3, "RVE stress levels from the base stress to base + load", lo=1, hi=20),
     Key("increment_ratio", "float", 0.5, "RVE drained increment, in units of load_pa / (stress_levels - 1) "
         "(or of load_pa with one level)", lo=0.0, lo_open=True, hi=2.0),
-    Key("rve_isotropic_ratio", "float", 0.1, "the RVE's isotropic jamming stress over the base stress; the "
-        "rest of the compaction to the base stress is uniaxial (K0), as the columns' platen compaction",
+    Key("rve_isotropic_ratio", "float", 0.01, "the RVE's isotropic jamming stress over the base stress; the "
+        "rest of the compaction to the base stress is uniaxial (K0). The columns are compacted in uniaxial strain "
+        "from a loose deposit, so the RVE is jammed at the smallest stress its strain control needs (1 %) and "
+        "K0-compacted from there (at 10 % it comes out 2-3 % softer: a more isotropic fabric)",
         lo=0.0, lo_open=True, hi=1.0),
     Key("boundary_seeds", "ints", [200, 201, 202], "packing seeds of the platen-layer tests (none a column's)",
         lo=0),
