@@ -97,7 +97,7 @@ def stress_path_checks(res, tables) -> None:
     rel, vir = tables["reloading"], tables.branches.get("virgin")
     E = rel["constrained_modulus_pa"]
     res.check("stress_path_modulus_positive", float(E.min()), 0.0, bool(np.all(E > 0)),
-              f"E_oed (reloading) = {np.array2string(E, precision=4)} Pa")
+              f"E_oed (reloading) = {np.array2string(E, precision=4)} Pa", comparison=">")
     # virgin states within a factor 2 of the isotropic compaction keep its memory (K0 = 1 at the isotropic stress)
     ocr = np.broadcast_to(np.asarray(tables.attrs["ocr"], dtype=np.float64), E.shape)
     far = rel["target_stress_pa"] >= 2.0 * float(tables.attrs["isotropic_pa"])
@@ -108,11 +108,11 @@ def stress_path_checks(res, tables) -> None:
         ratio = (E / vir["constrained_modulus_pa"])[sel]
         res.check("stress_path_reloading_stiffer", float(ratio.min()), 1.0, bool(np.all(ratio > 1)),
                   f"E_oed reloading / virgin at the same stress (OCR > 1, levels >= 2 x the isotropic stress) = "
-                  f"{np.array2string(ratio, precision=3)}")
+                  f"{np.array2string(ratio, precision=3)}", comparison=">")
     k0 = vir["k0"][far]
     res.check("stress_path_virgin_k0", float(k0.max()), 1.0, bool(np.all((k0 > 0) & (k0 < 1))),
               f"K0 (virgin, levels >= 2 x the isotropic {float(tables.attrs['isotropic_pa']):.4g} Pa) = "
-              f"{np.array2string(k0, precision=3)}; expected 0 < K0 < 1")
+              f"{np.array2string(k0, precision=3)}; expected 0 < K0 < 1", comparison="<")
 
 
 def report_tables(t, rep) -> None:
