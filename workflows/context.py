@@ -56,6 +56,20 @@ class RunContext:
         log.debug("checkpoint written to %s", self.checkpoint_path)
         return True
 
+    def stage(self, state: dict, name: str, fn):
+        """``state[name] = fn()`` unless the checkpoint already holds it (a resumed run), then checkpoint; the
+        stage's wall time goes to ``state["wall"][name]``.  ``state`` is the dict ``checkpoint_load`` returned."""
+        if name in state:
+            log.info("stage %s restored from the checkpoint", name)
+            return state[name]
+        import time
+
+        t0 = time.perf_counter()
+        state[name] = fn()
+        state.setdefault("wall", {})[name] = time.perf_counter() - t0
+        self.checkpoint_save(state)
+        return state[name]
+
     def checkpoint_load(self) -> dict | None:
         """The last checkpoint when this run resumes, else None."""
         if self.resume and self.checkpoint_path.exists():

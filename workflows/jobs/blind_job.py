@@ -138,17 +138,6 @@ def column_task(column: dict, seed: int, base_pa: float, peak_pa: float, load_pa
 
 
 # ------------------------------------------------------------------------------------------------ stages
-def _stage(ctx, state, name, fn):
-    if name in state:
-        log.info("blind: stage %s restored from the checkpoint", name)
-        return state[name]
-    t0 = time.perf_counter()
-    state[name] = fn()
-    state.setdefault("wall", {})[name] = time.perf_counter() - t0
-    ctx.checkpoint_save(state)
-    return state[name]
-
-
 def _ensemble(ctx, tasks):
     from workflows.ensemble import run_ensemble
     return run_ensemble(_task, tasks, scheduler=ctx.scheduler, progress=ctx.progress)
@@ -259,7 +248,7 @@ def run(ctx) -> None:
     s = ctx.scene
     _check_seed_sets(s["blind"])
     state = ctx.checkpoint_load() or {}
-    up = _stage(ctx, state, "upscaling", lambda: stage_upscaling(ctx))
+    up = ctx.stage(state, "upscaling", lambda: stage_upscaling(ctx))
     up = {k: _as_list(v) for k, v in up.items()}
     tables, table, bl = materials(s, up)
     from upscaling.handover import schedule
@@ -269,7 +258,7 @@ def run(ctx) -> None:
     sched = schedule(table, H_pred, st["base"], st["peak"], s["fluid"]["viscosity_pa_s"],
                      b["t_end_tc"], b["profile_tv"], s["continuum"]["n_out"])
     sched["height_m"] = H_pred
-    cols = _as_list(_stage(ctx, state, "columns", lambda: stage_columns(ctx, sched)))
+    cols = _as_list(ctx.stage(state, "columns", lambda: stage_columns(ctx, sched)))
     pred = stage_prediction(ctx, table, bl, cols, sched)          # deterministic and cheap: recomputed on resume
     from workflows.jobs.blind_results import write_results
     write_results(ctx, tables, bl, up, sched, pred, cols, {k: float(v) for k, v in state.get("wall", {}).items()})

@@ -107,23 +107,13 @@ def layer_moduli(y, uy, height, settlement, load_pa, layers, radius):
     wall layer takes 4-9 % of the settlement of a 200-grain column whose interior is 6-11 % stiffer than the
     column's mean modulus) and in a consolidation the soft drained top layer and the stiff interior act in
     different places of the pressure profile."""
-    edges = np.linspace(0.0, height, layers + 1)
-    u = np.zeros(layers + 1)
-    u[-1] = -settlement
-    if layers > 1:
-        # hat functions on the edges; the wall values are known, the inner ones fitted to all grains at once
-        N = np.clip(1.0 - np.abs(y[:, None] - edges[None, :]) / (height / layers), 0.0, None)
-        counts = (N[:, 1:-1] > 0.25).sum(axis=0)
-        if np.any(counts < 3):
-            raise ValueError(f"[multiscale] stiffness_layers = {layers}: fewer than 3 grains near a layer "
-                             f"boundary; expected fewer layers (each a few grains thick)")
-        rhs = uy - N[:, -1] * u[-1]
-        u[1:-1] = np.linalg.lstsq(N[:, 1:-1], rhs, rcond=None)[0]
-    strain = -np.diff(u) / np.diff(edges)
-    if np.any(strain <= 0):
-        raise ValueError(f"[multiscale] stiffness_layers = {layers}: a layer did not compress in the dry load step "
-                         f"(strains {np.array2string(strain, precision=3)}); expected fewer, thicker layers")
-    return load_pa / strain
+    from upscaling.boundary_layers import piecewise_layer_moduli
+
+    try:
+        return piecewise_layer_moduli(y, uy, np.linspace(0.0, height, layers + 1), settlement, load_pa)
+    except ValueError as exc:
+        raise ValueError(f"[multiscale] stiffness_layers = {layers}: {exc}; expected fewer, thicker layers") \
+            from None
 
 
 LAYER_RATIO_WARN = 3.0   # max / min layer modulus above which the dry step is taken to have slipped (10 seeds of

@@ -48,7 +48,6 @@ from __future__ import annotations
 
 import json
 import logging
-import time
 
 import numpy as np
 
@@ -107,15 +106,8 @@ CONT = Section("continuum", [
 
 # ---------------------------------------------------------------------------------------------- the job
 def _stage(ctx, state, name, fn):
-    """Run stage ``name`` unless the checkpoint already holds it; checkpoint after it."""
-    if name in state:
-        log.info("multiscale: stage %s restored from the checkpoint", name)
-        return state[name]
-    t0 = time.perf_counter()
-    state[name] = fn()
-    state.setdefault("wall", {})[name] = time.perf_counter() - t0
-    ctx.checkpoint_save(state)
-    return state[name]
+    """A checkpointed stage (``RunContext.stage``)."""
+    return ctx.stage(state, name, fn)
 
 
 def _preload_pa(m: dict) -> float:
