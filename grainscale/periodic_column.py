@@ -44,7 +44,7 @@ __all__ = ["column_packing", "relax", "overconsolidate", "dry_settlement", "cons
 
 
 def column_packing(grains=1000, across=20, radius_m=1e-4, polydispersity=0.2, compaction_stress_pa=1e5,
-                   normal_stiffness_n_per_m=1e7, friction=0.3, density_kg_m3=2650.0, seed=0,
+                   normal_stiffness_n_per_m=1e7, friction=0.3, density_kg_m3=2650.0, seed=0, damping=0.7,
                    max_blocks=400, block_steps=500) -> Simulation:
     """A laterally periodic column of ``grains`` disks, ``across`` mean diameters wide, compacted by the dead
     load ``compaction_stress_pa`` on the top platen (module docstring).  Returns the Simulation; the platens
@@ -63,7 +63,7 @@ def column_packing(grains=1000, across=20, radius_m=1e-4, polydispersity=0.2, co
     cell = PeriodicCell.rectangle(Wd, 3.0 * H0)
     pl = Platens(H0, 2.0 * H0, Wd, load_pa=compaction_stress_pa)
     model = ContactModel(kn=normal_stiffness_n_per_m, friction=friction)
-    sim = Simulation(g, cell, model, gravity=None, damping=LocalDamping(0.7), effects=[pl])
+    sim = Simulation(g, cell, model, gravity=None, damping=LocalDamping(damping), effects=[pl])
     pl.max_speed = 0.05 * R / sim.dt
     relax(sim, ratio=1e-3, max_blocks=max_blocks, block_steps=block_steps)
     pl.max_speed = None

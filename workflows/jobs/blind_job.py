@@ -103,7 +103,7 @@ def column_spec(s: dict) -> dict:
     pk, b = s["packing"], s["blind"]
     return dict(grains=int(b["column_grains"]), across=float(b["across_diameters"]), radius_m=pk["radius_m"],
                 polydispersity=pk["polydispersity"], normal_stiffness_n_per_m=pk["normal_stiffness_n_per_m"],
-                friction=pk["friction"], density_kg_m3=pk["density_kg_m3"])
+                friction=pk["friction"], density_kg_m3=pk["density_kg_m3"], damping=SEDIMENT_DAMPING)
 
 
 def fluid_spec(s: dict) -> dict:

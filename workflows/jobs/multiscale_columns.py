@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from workflows.jobs.fluid_setup import SEDIMENT_DAMPING
 from workflows.results import flatten
 
 log = logging.getLogger(__name__)
@@ -38,7 +39,7 @@ def restore_packing(state: dict, packing: dict):
     g = Grains.from_state_dict(gd)
     w = Walls.from_state_dict(wd)
     model = ContactModel(kn=packing["normal_stiffness_n_per_m"], friction=packing["friction"])
-    sim = Simulation(g, w, model, gravity=(0.0, 0.0), damping=LocalDamping(0.7))
+    sim = Simulation(g, w, model, gravity=(0.0, 0.0), damping=LocalDamping(SEDIMENT_DAMPING))
     sim.load_state_dict(st)
     sim._forces_valid = False
     return sim

@@ -51,7 +51,7 @@ import logging
 
 import numpy as np
 
-from workflows.jobs.fluid_setup import FLUID, PACKING
+from workflows.jobs.fluid_setup import FLUID, PACKING, SEDIMENT_DAMPING
 from workflows.jobs.multiscale_columns import (LAYER_RATIO_WARN, _slab_pressures, _spread_sample, column_layers,
                                                continuum_column, continuum_times, derived, grain_column,
                                                layer_modulus_ratio, make_packing, measure_parameters, preload,
@@ -140,7 +140,7 @@ def packing_from_file(path, packing: dict) -> dict:
     g = Grains.create(pk.pos, pk.radius, density=packing["density_kg_m3"])
     w = Walls.box(*np.asarray(pk.box, float))
     sim = Simulation(g, w, ContactModel(kn=packing["normal_stiffness_n_per_m"], friction=packing["friction"]),
-                     gravity=(0.0, 0.0), damping=LocalDamping(0.7))
+                     gravity=(0.0, 0.0), damping=LocalDamping(SEDIMENT_DAMPING))
     w.max_speed = 0.05 * float(np.mean(pk.radius)) / sim.dt
     compact(sim, packing["compaction_stress_pa"])
     return fix_walls_and_rest(sim).state_dict()
