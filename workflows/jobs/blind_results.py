@@ -141,12 +141,14 @@ def report(h5, rep) -> None:
     q = float(g.attrs["load_pa"])
     depth = g["slab_depth_m"][()]
     pg, pc = g["pressure_grain_pa"][()], g["pressure_continuum_pa"][()]
+    c, H = float(g.attrs["c_m2_s"]), float(g.attrs["height_m"])
     for k, tp in enumerate(g["profile_time_s"][()]):
-        line, = ax[1].plot(pc[k] / q, depth * 1e3, "-", lw=2)
+        line, = ax[1].plot(pc[k] / q, depth * 1e3, "-", lw=2, label=f"Tv = {c * tp / H ** 2:.2g}")
         ax[1].plot(np.nanmean(pg[:, k], axis=0) / q, depth * 1e3, "o", color=line.get_color())
     ax[1].invert_yaxis()
     ax[1].set_xlabel("excess pore pressure / q (lines: continuum, dots: mean of the columns)")
     ax[1].set_ylabel("depth below the top platen (mm)")
+    ax[1].legend()
     rep.section("Blind prediction", "The continuum runs on the RVE tables and the platen-layer tests only "
                 "(other seeds); the columns are never read by it.  Boundary share of the final settlement: "
                 f"{100 * float(g.attrs['boundary_share']):.1f} % (a seabed has no platen).")
