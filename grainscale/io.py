@@ -3,12 +3,15 @@
 HDF5 layout of a packing (group ``/packing`` by default): datasets ``pos`` (N,2) m, ``radius`` (N,) m,
 ``box`` (4,) m; attributes ``density`` (kg/m^3), ``seed``, and ``meta_json``.
 
-VTK export: legacy ASCII ``.vtk`` polydata written by hand (no extra dependency): grains as points with
-``radius``, ``velocity``, ``omega`` point data (use ParaView's Glyph filter with a sphere/disk scaled by
-radius); contacts as lines between the two centres with ``normal_force`` and ``shear_force`` cell data.
+VTK export (meshio, legacy ASCII ``.vtk`` version 4.2, which every ParaView reads): grains as ``vertex`` cells
+at their centres (z = 0) with ``radius`` (m), ``omega`` (rad/s), ``velocity`` (m/s) and ``force`` (N) point data
+(use ParaView's Glyph filter with a sphere/disk scaled by radius); contacts as ``line`` cells between the two
+centres with ``normal_force`` and ``shear_force`` (N) cell data.
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from pathlib import Path
 
@@ -41,49 +44,38 @@ def load_packing(path, group: str = "packing") -> Packing:
                        meta=json.loads(g.attrs.get("meta_json", "{}")))
 
 
+def _write_vtk(path: Path, points, cells, point_data=None, cell_data=None) -> Path:
+    """One legacy ASCII VTK file through meshio; points (N, 2) get z = 0."""
+    import meshio
+
+    pts = np.column_stack([points, np.zeros(len(points))])
+    mesh = meshio.Mesh(pts, cells, point_data=point_data or {}, cell_data=cell_data or {})
+    # meshio prints "VTK ASCII files are only meant for debugging" to stderr on every ASCII write; the text
+    # form is chosen on purpose (readable, greppable), so that advisory is kept out of the job's console
+    with contextlib.redirect_stderr(io.StringIO()):
+        meshio.vtk.write(path, mesh, fmt_version="4.2", binary=False)
+    return path
+
+
 def export_vtk(path, sim, contacts: bool = True) -> list[Path]:
     """Write ``<path>_grains.vtk`` (and ``<path>_contacts.vtk``); returns the paths written."""
     path = Path(path)
     base = path.with_suffix("") if path.suffix == ".vtk" else path
     g = sim.grains
     n = g.n
-    out = []
-    pg = Path(f"{base}_grains.vtk")
-    with open(pg, "w") as f:
-        f.write("# vtk DataFile Version 3.0\ngrainscale grains\nASCII\nDATASET POLYDATA\n")
-        f.write(f"POINTS {n} double\n")
-        np.savetxt(f, np.column_stack([g.pos, np.zeros(n)]), fmt="%.9g")
-        f.write(f"VERTICES {n} {2 * n}\n")
-        np.savetxt(f, np.column_stack([np.ones(n, int), np.arange(n)]), fmt="%d")
-        f.write(f"POINT_DATA {n}\nSCALARS radius double 1\nLOOKUP_TABLE default\n")
-        np.savetxt(f, g.radius, fmt="%.9g")
-        f.write("SCALARS omega double 1\nLOOKUP_TABLE default\n")
-        np.savetxt(f, g.omega, fmt="%.9g")
-        f.write("VECTORS velocity double\n")
-        np.savetxt(f, np.column_stack([g.vel, np.zeros(n)]), fmt="%.9g")
-        f.write("VECTORS force double\n")
-        np.savetxt(f, np.column_stack([g.force, np.zeros(n)]), fmt="%.9g")
-    out.append(pg)
+    z = np.zeros((n, 1))                               # velocity and force as 3-vectors for ParaView
+    out = [_write_vtk(Path(f"{base}_grains.vtk"), g.pos, [("vertex", np.arange(n).reshape(-1, 1))],
+                      point_data={"radius": np.asarray(g.radius, float), "omega": np.asarray(g.omega, float),
+                                  "velocity": np.hstack([g.vel, z]), "force": np.hstack([g.force, z])})]
     if contacts:
         cl = sim.contacts()
         m = len(cl.i)
-        pc = Path(f"{base}_contacts.vtk")
-        with open(pc, "w") as f:
-            f.write("# vtk DataFile Version 3.0\ngrainscale contacts\nASCII\nDATASET POLYDATA\n")
-            # endpoints: grain i centre and i centre + branch (minimum image), so periodic contacts draw short
-            p0 = g.pos[cl.i]
-            p1 = p0 + cl.branch
-            pts = np.empty((2 * m, 3))
-            pts[0::2, :2] = p0
-            pts[1::2, :2] = p1
-            pts[:, 2] = 0.0
-            f.write(f"POINTS {2 * m} double\n")
-            np.savetxt(f, pts, fmt="%.9g")
-            f.write(f"LINES {m} {3 * m}\n")
-            np.savetxt(f, np.column_stack([np.full(m, 2), 2 * np.arange(m), 2 * np.arange(m) + 1]), fmt="%d")
-            f.write(f"CELL_DATA {m}\nSCALARS normal_force double 1\nLOOKUP_TABLE default\n")
-            np.savetxt(f, cl.normal_force, fmt="%.9g")
-            f.write("SCALARS shear_force double 1\nLOOKUP_TABLE default\n")
-            np.savetxt(f, cl.shear_force, fmt="%.9g")
-        out.append(pc)
+        # endpoints: grain i centre and i centre + branch (minimum image), so periodic contacts draw short
+        p0 = g.pos[cl.i]
+        pts = np.empty((2 * m, 2))
+        pts[0::2] = p0
+        pts[1::2] = p0 + cl.branch
+        out.append(_write_vtk(Path(f"{base}_contacts.vtk"), pts, [("line", np.arange(2 * m).reshape(-1, 2))],
+                              cell_data={"normal_force": [np.asarray(cl.normal_force, float)],
+                                         "shear_force": [np.asarray(cl.shear_force, float)]}))
     return out

@@ -1,4 +1,5 @@
 """Grain-size distributions, packing generation, HDF5 round trip, VTK export, energy/stress helpers."""
+import meshio
 import numpy as np
 import pytest
 
@@ -58,7 +59,9 @@ def test_make_packing_settles_compacts_and_round_trips(tmp_path):
     assert np.array_equal(pk3.pos, pk.pos) and np.array_equal(pk3.radius, pk.radius)
     assert pk3.meta["compaction_stress_pa"] == 5e4
     files = export_vtk(tmp_path / "out", sim)
-    txt = files[1].read_text()
-    assert "LINES" in txt and "normal_force" in txt and files[0].read_text().count("\n") > pk.n
+    grains, lines = (meshio.read(f) for f in files)
+    # read back: one vertex per grain, one line per contact; ASCII floats are written in full and read back exactly
+    assert lines.cells[0].type == "line" and len(lines.cells[0].data) == len(sim.contacts().i)
+    assert np.array_equal(grains.point_data["radius"], sim.grains.radius) and "normal_force" in lines.cell_data
     e = energy_report(sim)
     assert e["dissipated"] > 0 and e["kinetic"] >= 0
