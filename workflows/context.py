@@ -121,14 +121,8 @@ class RunContext:
     # -- ParaView output --------------------------------------------------------------------------------------
     @contextlib.contextmanager
     def xdmf(self, name: str):
-        """A meshio TimeSeriesWriter for ``OUT/<name>.xdmf``.
+        """A meshio TimeSeriesWriter for ``OUT/<name>.xdmf``, its ``.h5`` beside it (``continuum.xdmf``)."""
+        from continuum.xdmf import time_series_writer
 
-        meshio 5.3.5 writes the heavy-data ``.h5`` into the *current* folder, not beside the ``.xdmf``; we work in
-        OUT for the writer's lifetime so both land together and the relative reference inside the XDMF holds.
-        """
-        import meshio
-
-        self.out.mkdir(parents=True, exist_ok=True)
-        with contextlib.chdir(self.out):
-            with meshio.xdmf.TimeSeriesWriter(f"{name}.xdmf") as writer:
-                yield writer
+        with time_series_writer(self.out / f"{name}.xdmf") as writer:
+            yield writer
