@@ -20,7 +20,8 @@ Equations:
   none of whose pores is gas any more would lose its amount: it is returned (``lost``) for the caller to book
   (only a network rebuild can do this: gas pores never revert to water).
 
-Labels: union-find over the open gas-gas throats (``label_clusters``, numba; path halving), O(Nth alpha(Np)).
+Labels: union-find over the open gas-gas throats (``label_clusters``, numba; the path-compressing ``find_plain``
+of ``grainscale.drainage.unionfind``), O(Nth alpha(Np)).
 
 ``ClusterSteps``: the cluster part of ``TwoPhaseEffect`` (pressures, the invasion sweep with merges, snap-off
 with splits), whose equations are stated in ``grainscale.two_phase``'s docstring, items 3-5.
@@ -32,19 +33,12 @@ import logging
 import numba
 import numpy as np
 
+from .drainage.unionfind import find_plain
 from .errors import InstabilityError
 
 log = logging.getLogger(__name__)
 
 __all__ = ["ClusterSteps", "GasClusters", "label_clusters", "redistribute_amounts", "water_side_pressure"]
-
-
-@numba.njit(cache=True)
-def _find(parent, i):
-    while parent[i] != i:
-        parent[i] = parent[parent[i]]
-        i = parent[i]
-    return i
 
 
 @numba.njit(cache=True)
@@ -58,8 +52,8 @@ def label_clusters(th_tri, phase, gas_open, injector, labels):
     for i in range(n):
         parent[i] = i
     for k in range(1, injector.shape[0]):
-        ra = _find(parent, injector[0])
-        rb = _find(parent, injector[k])
+        ra = find_plain(parent, injector[0])
+        rb = find_plain(parent, injector[k])
         if ra != rb:
             parent[rb] = ra
     for t in range(th_tri.shape[0]):
@@ -67,19 +61,19 @@ def label_clusters(th_tri, phase, gas_open, injector, labels):
             i = th_tri[t, 0]
             j = th_tri[t, 1]
             if phase[i] == 1 and phase[j] == 1:
-                ra = _find(parent, i)
-                rb = _find(parent, j)
+                ra = find_plain(parent, i)
+                rb = find_plain(parent, j)
                 if ra != rb:
                     parent[rb] = ra
     root_label = np.full(n, -1, dtype=np.int64)
     nc = 0
     if injector.shape[0] > 0 and phase[injector[0]] == 1:
-        root_label[_find(parent, injector[0])] = 0
+        root_label[find_plain(parent, injector[0])] = 0
         nc = 1
     for i in range(n):
         labels[i] = -1
         if phase[i] == 1:
-            r = _find(parent, i)
+            r = find_plain(parent, i)
             if root_label[r] < 0:
                 root_label[r] = nc
                 nc += 1
