@@ -33,11 +33,11 @@ same conductances exceed it (``step(..., horizon=)``; ``FluidEffect`` passes wha
 a refresh of conductances frozen for 100 steps gets a new factor at once). The price is a count modelled on the
 solver, size and ordering, not a timing, so that the schedule, and every result, is the same on every run and
 machine (measured time ratios of a factorisation to one iteration: 7-25 for the built-in factor, 30-165 for SuperLU's,
-benchmarks/results/flow.md, run J). The factor is packed by supernodes (groups of consecutive columns with the same
-rows below them store those rows once), float32 values and int32 indices, and both sweeps read the same unit L (U = D
-L^T is not stored); CG corrects the single precision. At 2e5 pores a sweep costs ~1.7-2.1 ns per nonzero (the
-factor, ~35 MB, leaves the 2 MB L2). ``"lu-pcg"``: the same CG preconditioned by SuperLU's LU factor (the default until
-run J; its L and U repacked in the same layout), 3-4x dearer to refactor (0.65-0.95 s against 0.21-0.23 s at 2e5
+benchmarks/results/flow.md, the supernodal Cholesky against SuperLU's LU). The factor is packed by supernodes (groups of
+consecutive columns with the same rows below them store those rows once), float32 values and int32 indices, and both
+sweeps read the same unit L (U = D L^T is not stored); CG corrects the single precision. At 2e5 pores a sweep costs
+~1.7-2.1 ns per nonzero (the factor, ~35 MB, leaves the 2 MB L2). ``"lu-pcg"``: the same CG preconditioned by SuperLU's
+LU factor (its L and U repacked in the same layout), 3-4x dearer to refactor (0.65-0.95 s against 0.21-0.23 s at 2e5
 pores). The system itself is kept in throat form (diagonal + one coupling per throat; half the bytes of CSR per
 matrix-vector product; CSR values are filled only for SuperLU and CHOLMOD), assembled together with the residuals of
 both warm starts in one pass, and the CG vector operations are fused in pairs (``throat_system``).
@@ -147,7 +147,7 @@ class FlowSolver:
         self.solver = solver
         self.n = int(n)
         # int32: fewer bytes per pass over the throats, which leave the caches at 2e5 pores (matrix-vector
-        # product 8.3 -> 7.0 ns per pore there, cold caches; benchmarks/results/flow.md, run G)
+        # product 8.3 -> 7.0 ns per pore there, cold caches; benchmarks/results/flow.md, where the cost per pore grows)
         self.conns = np.ascontiguousarray(conns, dtype=np.int32).reshape(-1, 2)
         self.kf = float(kf)
         self.mu = float(mu)
@@ -260,9 +260,10 @@ class FlowSolver:
 
     def refactor_price_iters(self) -> float:
         """The price of a factorisation in CG iterations (module docstring): the ``refactor_price_iters`` given,
-        else a model of the measured ratio of a factorisation to one iteration (flow.md, runs E and J).  For the
-        built-in supernodal Cholesky ("cholesky-pcg") 12 with the nested-dissection ordering and 7 sqrt(n / 2000)
-        (at least 7) with MMD (measured 6.9 at 2e3 pores, 25 at 2e4 with MMD, 12 at 2e5 with nested dissection);
+        else a model of the measured ratio of a factorisation to one iteration (benchmarks/results/flow.md: spatial
+        numbering and nested dissection; the supernodal Cholesky against SuperLU's LU).  For the built-in supernodal
+        Cholesky ("cholesky-pcg") 12 with the nested-dissection ordering and 7 sqrt(n / 2000) (at least 7) with MMD
+        (measured 6.9 at 2e3 pores, 25 at 2e4 with MMD, 12 at 2e5 with nested dissection);
         for SuperLU ("lu-pcg") 40 and 40 sqrt(n / 2000) (measured 40-55 at 2e3, 120-165 at 2e4, 30-52 at 2e5).
         Depends on the solver, size and ordering only, so the refactoring schedule is the same on every run."""
         if self._price is not None:

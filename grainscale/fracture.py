@@ -1,9 +1,9 @@
 """Fracturing of a granular packing by pore fluid: bonded copies of a packing, point injection, broken-bond maps,
 the outcome classification of gas invasion and the dimensionless numbers of the regime map.
 
-Single fluid (seed Subtask 4.2).  A "tension" material is the packing with every touching contact bonded (PFC
-contact bonds, ``grainscale.bonds``: a bond carries tension and shear up to its strengths ``T_n``, ``T_s`` in
-N/m, then breaks for good); the "no tension" material is the same packing without bonds.  ``bonded_copy`` makes
+Single fluid (seed quarterly report, Subtask 4.2).  A "tension" material is the packing with every touching contact
+bonded (PFC contact bonds, ``grainscale.bonds``: a bond carries tension and shear up to its strengths ``T_n``, ``T_s``
+in N/m, then breaks for good); the "no tension" material is the same packing without bonds.  ``bonded_copy`` makes
 either from one compacted packing (same positions, radii, walls), so the two differ only by the bonds.
 
 Layering: ``layer_bonds`` splits the box into horizontal bands and weakens the bonds of every other band by a
@@ -15,8 +15,8 @@ steady seepage from the injector loads the grains with the pressure gradient (th
 ``fluid_forces``: a non-uniform pressure gives a net force ``sum_t p_t rot90(c_t)`` on a grain), which is what
 breaks bonds; a uniform pressure gives no net force on any grain and breaks nothing (Biot alpha = 1).
 
-Two fluids (seed Subtask 4.3; Holtzman & Juanes 2010, PRE 82, 046305; Holtzman, Szulczewski & Juanes 2012,
-PRL 108, 264504; Jain & Juanes 2009, JGR 114, B08101).  Dimensionless numbers, as defined here:
+Two fluids (seed quarterly report, Subtask 4.3; Holtzman & Juanes 2010, PRE 82, 046305; Holtzman, Szulczewski & Juanes
+2012, PRL 108, 264504; Jain & Juanes 2009, JGR 114, B08101).  Dimensionless numbers, as defined here:
 
 * fracturing number ``N_f = gamma / (mu_c sigma' d)``: capillary force per unit length of a meniscus
   (``gamma``) over the frictional resistance of a grain contact under effective stress ``sigma'`` (force per unit

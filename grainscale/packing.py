@@ -1,4 +1,5 @@
-"""Packings of disks: random placement, settling under gravity, compaction by servo walls (seed Subtask 4.1).
+"""Packings of disks: random placement, settling under gravity, compaction by servo walls (seed quarterly
+report, Subtask 4.1).
 
 1. radii from a grain-size distribution (``gsd.GSD``), reproducible from the seed;
 2. random sequential placement without overlap, largest grains first, in a box of the final width and a

@@ -15,7 +15,8 @@
   corrects the single precision. A solve costs ~1.3 ns per nonzero of the two triangles at 2e3 pores (in cache) and
   ~1.7-2.1 ns at 2e5 (the factor streams from L3; the indexed accesses, not the bandwidth, set the pace: 2.5-5 GB/s
   of the 16-25 GB/s a plain stream gets here), and the nonzeros per pore grow like log n (18 at 2e3 pores, 43-44 at
-  2e5), so its cost per pore is ~3x higher at 2e5 pores than at 2e3 (benchmarks/results/flow.md, runs G and J).
+  2e5), so its cost per pore is ~3x higher at 2e5 pores than at 2e3 (benchmarks/results/flow.md: where the cost per
+  pore grows, five sizes; the supernodal Cholesky against SuperLU's LU).
 """
 from __future__ import annotations
 

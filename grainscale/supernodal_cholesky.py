@@ -25,9 +25,9 @@ Linear Systems*, ch. 4):
   the supernodal layout the sweeps of ``sparse_factor`` read, and D^{-1} in float64.  Both sweeps read the same
   L (U = D L^T is not stored): half the bytes of keeping L and U as SuperLU does.
 
-Measured (benchmarks/results/flow.md, runs J): a refactorisation (numeric factor + packing) takes 0.21-0.23 s of CPU
-at 2e5 pores, 21 ms at 2e4 and 0.77 ms at 2e3, where SuperLU's LU and the repacking of its L and U took 0.65-0.95 s,
-100 ms and 5.2 ms.
+Measured (benchmarks/results/flow.md, the supernodal Cholesky against SuperLU's LU): a refactorisation (numeric factor +
+packing) takes 0.21-0.23 s of CPU at 2e5 pores, 21 ms at 2e4 and 0.77 ms at 2e3, where SuperLU's LU and the repacking of
+its L and U took 0.65-0.95 s, 100 ms and 5.2 ms.
 """
 from __future__ import annotations
 

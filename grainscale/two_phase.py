@@ -1,7 +1,7 @@
 """Two fluids on the pore network of a packing: gas invading water-saturated grains (``TwoPhaseEffect``, the
-``grainscale.simulation.Effect`` protocol).  Seed Subtask 4.3; EQUATIONS.md "Two fluids"; Holtzman & Juanes 2010
-(PRE 82, 046305); Holtzman, Szulczewski & Juanes 2012 (PRL 108, 264504); Jain & Juanes 2009 (JGR 114, B08101);
-Lenormand, Zarcone & Sarr 1983 (J. Fluid Mech. 135, 337) for snap-off.
+``grainscale.simulation.Effect`` protocol).  Seed quarterly report, Subtask 4.3; EQUATIONS.md "Two fluids"; Holtzman &
+Juanes 2010 (PRE 82, 046305); Holtzman, Szulczewski & Juanes 2012 (PRL 108, 264504); Jain & Juanes 2009 (JGR 114,
+B08101); Lenormand, Zarcone & Sarr 1983 (J. Fluid Mech. 135, 337) for snap-off.
 
 State: one phase per pore (``phase``: 0 water, 1 gas), water contents ``m_i = V_i (1 + p_i / Kf)`` on water pores
 (``fluid_flow``'s variable), and gas clusters (``grainscale.gas_clusters.GasClusters``): gas pores connected
