@@ -26,11 +26,11 @@ Writes ``/continuum/time_s, points, pressure, displacement``, ``/continuum/cells
 series, Mandel series from :mod:`continuum.analytic`, Cryer from :mod:`continuum.analytic_cryer`), the fluid
 volume balance (layered bed), ``/checks/<name>`` and ``OUT/continuum.xdmf``.
 
-Checks and their sources: Terzaghi relative L2 pressure error over the output times (issue 2: <= 1e-3 at
+Checks and their sources: Terzaghi relative L2 pressure error over the output times (accuracy target: <= 1e-3 at
 T = 0.01..1 for the verification mesh; the scene's coarse mesh is held to ``check_tolerance``), Mandel
-centre-pressure peak vs the exact peak, Cryer centre-pressure overshoot vs the exact one (issue 2: within 2 %),
-layered bed: volume balance (issue 2: 1e-8 relative), the pressure within its physical bounds 0 <= p <= eta q
-(1D maximum principle; issue 2: 2 %), and the late-time settlement against the drained 1D oedometer settlement
+centre-pressure peak vs the exact peak, Cryer centre-pressure overshoot vs the exact one (target: within 2 %),
+layered bed: volume balance (target: 1e-8 relative), the pressure within its physical bounds 0 <= p <= eta q
+(1D maximum principle; target: 2 %), and the late-time settlement against the drained 1D oedometer settlement
 ``sum_i q h_i / (lam_i + 2 G_i)`` (exact for laterally confined layers at t -> oo).
 """
 from __future__ import annotations
@@ -426,7 +426,7 @@ def _analytic(ctx, sol, info, problem, cfg):
             step = float(np.max(np.abs(vb["residual_rel"])))
             if "cumulative_relative" in vb:
                 store.put("/continuum/volume_balance/cumulative_relative", vb["cumulative_relative"])
-                # the closure issue 2 asks for (same measure as tests/verification/test_continuum_hardcases.py):
+                # the closure target (same measure as tests/verification/test_continuum_hardcases.py):
                 # |storage change - volume in through the boundaries| summed over the run / total volume moved
                 err = float(np.max(vb["cumulative_relative"]))
                 store.check("layered_volume_balance_rel", err, tol, err <= tol,
@@ -436,7 +436,7 @@ def _analytic(ctx, sol, info, problem, cfg):
                 store.check("layered_volume_balance_rel", step, tol, step <= tol,
                             "worst step of |storage change - boundary inflow| / largest step volume", comparison="<=")
         # physical bounds (maximum principle of 1D consolidation: the pressure never exceeds its undrained value
-        # eta_i q, eta = alpha M / (lam + 2G + alpha^2 M), and never goes negative); issue 2 asks 2 %
+        # eta_i q, eta = alpha M / (lam + 2G + alpha^2 M), and never goes negative); the target is 2 %
         p0 = max(m.loading_efficiency for m in problem.materials.values()) * q
         over = float(max(np.max(sol.pressure) / p0 - 1.0, -np.min(sol.pressure) / p0, 0.0))
         store.check("layered_pressure_within_bounds", over, 0.02, over <= 0.02,
@@ -655,7 +655,7 @@ def report(h5: h5py.File, rep) -> None:
             vb = g["volume_balance"]["residual_rel"][()]
             fig, ax = plt.subplots(figsize=(6, 3.5))
             ax.semilogy(np.arange(len(vb)), np.maximum(np.abs(vb), 1e-18), "o-", ms=3)
-            ax.axhline(1e-8, ls="--", c="r", label="1e-8 (issue 2)")
+            ax.axhline(1e-8, ls="--", c="r", label="1e-8 (target)")
             ax.set_xlabel("step / output")
             ax.set_ylabel("|volume balance residual| (relative)")
             ax.legend()

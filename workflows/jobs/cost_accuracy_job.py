@@ -1,4 +1,4 @@
-"""Job ``cost-accuracy`` (issue 8, item 4): what accuracy costs in time across the scales of the multiscale column.
+"""Job ``cost-accuracy``: what accuracy costs in time across the scales of the multiscale column.
 
 The reference is the ``multiscale`` job's column (``multiscale_job``: a packing, its measured parameters, the
 continuum column on them, the grain-scale column).  Each knob is varied alone from the reference setting (the

@@ -1,7 +1,7 @@
-"""Jobs ``pack``, ``biaxial`` and ``oedometer``: the 2D DEM of grainscale (issue 3).
+"""Jobs ``pack``, ``biaxial`` and ``oedometer``: the 2D DEM of grainscale.
 
-* ``pack``: grain-size distribution -> random placement -> settling under gravity -> compaction by servo walls
-  (seed Subtask 4.1).  Writes the packing, its contacts, Love-Weber vs wall stress, porosity, coordination.
+* ``pack``: grain-size distribution -> random placement -> settling under gravity -> compaction by servo walls (seed
+  quarterly report, Subtask 4.1).  Writes the packing, its contacts, Love-Weber vs wall stress, porosity, coordination.
 * ``biaxial``: a packing (made as in ``pack``, isotropically to the confining stress), then compression at
   constant confining stress with load-unload cycles; deviator stress and volumetric strain vs axial strain.
 * ``oedometer``: a packing (made by vertical compaction), then K0 loading/unloading/reloading; void ratio vs
@@ -221,7 +221,8 @@ def _write_state(ctx, sim, stage):
 
 def _lw_check(ctx, name, lw, ws):
     rel = max(abs(lw[k, k] - ws[k, k]) / abs(ws[k, k]) for k in range(2))
-    # Love-Weber equals the wall stress within 1 % in a static packing (issue 3)
+    # Love-Weber equals the wall stress within 1 % in a static packing (the forces on every
+    # grain balance, so the contact stresses add up to the boundary tractions)
     ctx.results.check(name, float(rel), 0.01, bool(rel < 0.01),
                       "max relative difference of the diagonal Love-Weber and wall stresses", comparison="<")
 

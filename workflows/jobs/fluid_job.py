@@ -1,5 +1,5 @@
-"""Jobs for the seed's four validation scenes of the pore fluid coupled to the grains (issue 4; seed quarterly
-report, Subtask 4.1, Figures 4-7).  Each builds a compacted packing (random placement + servo-wall compaction,
+"""Jobs for the seed's four validation scenes of the pore fluid coupled to the grains (seed quarterly report,
+Subtask 4.1, Figures 4-7).  Each builds a compacted packing (random placement + servo-wall compaction,
 ``grainscale.packing.compact``), adds ``grainscale.fluid_effect.FluidEffect`` and checks an analytic expectation:
 
 * ``isochoric-pressurization``: fixed walls, pore pressure raised in stages (uniform injection); the total wall
@@ -436,7 +436,7 @@ def _run_cons(ctx):
         ctx.results.put(f"/grainscale/fluid/consolidation/{name}", out[short], unit=unit, doc=f"= {short}")
     ctx.results.flush()
     log.info("consolidation (%s load): settlement and p(z, t) in %d depth bands against Terzaghi over Tv >= 0.02: "
-             "max %.2f %% of the final settlement, %.2f %% of the load (reported, not checks: the issue's 3 %% is not "
+             "max %.2f %% of the final settlement, %.2f %% of the load (reported, not checks: the 3 %% target is not "
              "met)", c.get("load_control", "servo"), out["p_profile"].shape[1] if out["p_profile"].ndim == 2 else 0,
              100 * out["terzaghi_settlement"], 100 * out["terzaghi_pressure"])
     log.info("consolidation: against the step load instead: settlement %.2f %%, deep plateau %+.2f %% of B q; deep "

@@ -1,5 +1,5 @@
-"""Job of issue 7 (seed Subtasks 4.2 and 4.3): bond breakage under fluid pressure, and gas invading a
-water-saturated packing -- capillary invasion versus fracturing.
+"""Bond breakage under fluid pressure, and gas invading a water-saturated packing -- capillary invasion versus
+fracturing (seed quarterly report, Subtasks 4.2 and 4.3).
 
 ``fracture-tension``: one compacted packing, in two versions: every touching contact bonded ("tension",
 ``grainscale.fracture.bonded_copy``) and unbonded ("no tension").  On each, at fixed walls (isochoric):

@@ -1,5 +1,5 @@
-"""Job of issue 7 (seed Subtasks 4.2 and 4.3): bond breakage under fluid pressure, and gas invading a
-water-saturated packing -- capillary invasion versus fracturing.
+"""Bond breakage under fluid pressure, and gas invading a water-saturated packing -- capillary invasion versus
+fracturing (seed quarterly report, Subtasks 4.2 and 4.3).
 
 ``gas-invasion``: gas injected at the base of a water-saturated packing under a confining stress (side and top
 walls servo-controlled, base fixed; ``grainscale.two_phase.TwoPhaseEffect``): the gas pressure is ramped

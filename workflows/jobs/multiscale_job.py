@@ -1,5 +1,5 @@
 """Jobs ``multiscale`` and ``crosscheck``: grains -> Biot parameters -> continuum column,
-cross-checked against the grain-scale consolidation of the same column (issue 8).
+cross-checked against the grain-scale consolidation of the same column.
 
 Stages (each checkpointed, so ``run --resume OUT`` continues after the last finished one):
 
@@ -28,9 +28,8 @@ Stages (each checkpointed, so ``run --resume OUT`` continues after the last fini
    pore area lost per unit volumetric strain in the same dry step (``fluid_setup.drained_oedometric_modulus``: < 1,
    the contact lenses grow; the continuum gets alpha = 1, k/b and b M, the same c, B and s_final).
 
-The cross-check (``workflows.crosscheck``): settlement within ``tolerance`` of the final settlement at every
-time with Tv >= 0.02, slab pressures (slab means on both scales) within ``tolerance`` of the load (issue 8: 2 %).
-
+The cross-check (``workflows.crosscheck``): settlement within ``tolerance`` of the final settlement at every time with
+Tv >= 0.02, slab pressures (slab means on both scales) within ``tolerance`` of the load (default 2 %).
 The columns, the parameters and their comparison are in ``multiscale_columns``; this module holds the stages,
 their checkpoints, the results and the report.  Both are reused by ``cost_accuracy_job`` (job ``cost-accuracy``)
 and ``seafloor_job`` (job ``layered-seafloor``).

@@ -1,5 +1,5 @@
-"""Job of issue 7 (seed Subtasks 4.2 and 4.3): bond breakage under fluid pressure, and gas invading a
-water-saturated packing -- capillary invasion versus fracturing.
+"""Bond breakage under fluid pressure, and gas invading a water-saturated packing -- capillary invasion versus
+fracturing (seed quarterly report, Subtasks 4.2 and 4.3).
 
 ``regime-map``: a sweep of grain size and confining stress (``workflows.ensemble.run_ensemble``) of small
 gas-invasion runs (kn scaled with the stress, so the relative overlap is the same), with an optional

@@ -1,4 +1,4 @@
-"""Job ``layered-seafloor`` (issue 8, item 3): a bed-scale section of layered sediment on a shipped gmsh mesh.
+"""Job ``layered-seafloor``: a bed-scale section of layered sediment on a shipped gmsh mesh.
 
 A coarse and a fine packing, each measured as in the multiscale job's ``parameters`` stage (``multiscale_job.
 measure_parameters``: E_oed from a drained load step, k from a Darcy solve, M = Kf/phi), give the Biot materials of

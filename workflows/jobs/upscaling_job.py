@@ -21,7 +21,7 @@ Writes (results.h5 contract):
   over the seeds (layout in ``upscaling.tables``), the history of every seed and level under
   ``/upscaling/tables/history``, and checks ``stress_path_*``.  The default protocol is the small-strain
   isotropic suite (everything above); its results paths keep their names.
-* ``/checks``: Biot's identities ``Ku = K + alpha^2 M`` and ``B = alpha M/Ku`` (2 %, issue 5), rigid grains
+* ``/checks``: Biot's identities ``Ku = K + alpha^2 M`` and ``B = alpha M/Ku`` (2 %), rigid grains
   ``alpha = 1`` (1 %) and ``M = Kf/phi`` (2 %), the permeability symmetric positive definite, and the linear
   regime of every test (the two amplitudes within 5 %).
 """
