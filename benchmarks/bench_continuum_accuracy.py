@@ -1,6 +1,6 @@
 """What accuracy costs: error against wall time for mesh size, step size and time scheme (Terzaghi, Mandel).
 
-Error measure (issue 2): the relative L2 pressure error ``||p_h - p|| / ||p||`` (vertex values weighted by the
+Error measure: the relative L2 pressure error ``||p_h - p|| / ||p||`` (vertex values weighted by the
 lumped P1 mass, i.e. a quadrature of the L2 norm) at the evaluation times T = c t / L^2 in {0.01, 0.03, 0.1,
 0.3, 1} (L = h for Terzaghi, a for Mandel), the maximum over those times.  Exact solutions from
 :mod:`continuum.analytic` (series; erfc images at early times for Terzaghi).
@@ -11,7 +11,7 @@ swept; the solver's default step cap and early-time cure).  Uniform-step output 
 step grid so the steps stay uniform.  Wall time = building the problem + assembly + factorisations + steps,
 one run per point (a sweep, not a timing benchmark: the figures are ratios between runs in this process).
 
-Claim checked (issue 2): reaching 1e-3 takes >= 5 times less wall time than uniform-step backward Euler on the
+Claim checked: reaching 1e-3 takes >= 5 times less wall time than uniform-step backward Euler on the
 same mesh.  ``be_needed_s`` is the cheapest BE run reaching 1e-3; when none of the swept BE runs reaches it,
 the BE cost is extrapolated from the fitted error ~ n^-p and time ~ n lines (marked ``extrapolated``).
 Observed orders: BE and BDF2 in time (uniform sweeps on the finest mesh), P2-P1 in space (finest steps).

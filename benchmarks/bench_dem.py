@@ -1,4 +1,4 @@
-"""DEM speed and memory benchmark (issue 3).
+"""DEM speed and memory benchmark.
 
 Dense, jammed packings of disks (triangular lattice, radii r(1 +- 3 %), spacing 2r(1 - 0.5 %), periodic cell,
 local damping, random velocities so that contacts evolve), linear spring + Coulomb with tangential history and
@@ -10,8 +10,8 @@ second, serial (1 thread, the fused serial loop) and parallel (numba prange, 1 a
 does not load is reported unavailable).  The cached second-run compile time is measured in a subprocess that
 imports grainscale, builds a small simulation and runs one step.
 
-Bars (issue 3 / BENCHMARKS.md): >= 13.5 M contact-steps per CPU second (5 x Yade's 2.7 M), speed-up >= 1.6 on
-two cores, <= 1 KB per grain, cached compile < 2 s.
+Bars (against the reference codes of BENCHMARKS.md): >= 13.5 M contact-steps per CPU second (5 x Yade's 2.7 M), speed-up
+>= 1.6 on two cores, <= 1 KB per grain, cached compile < 2 s.
 
     python benchmarks/bench_dem.py --sizes 10000,100000 --steps 100 --threads 1,2 [--million]
     python benchmarks/bench_dem.py --sizes 2000,10000 --steps 200 --repeats 5 --layers all

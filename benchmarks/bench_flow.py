@@ -3,20 +3,20 @@ pressure forces; on random packings of 1k / 10k / 100k grains with water (Kf = 2
 
 Modes: conductances refreshed every step, or every 100 steps; solvers compared in one table (CG warm-started and
 preconditioned by the built-in supernodal Cholesky factor = the default "cholesky-pcg", the same preconditioned by
-SuperLU's LU factor "lu-pcg" (the default until run J, both refresh intervals, same process), Jacobi CG, a direct
-factorisation every step).  Grains move by a
-small random velocity each step (quasi-static DEM-like motion, 1e-5 radius per step), outside the timed part.
+SuperLU's LU factor "lu-pcg" (both refresh intervals, same process), Jacobi CG, a direct factorisation every
+step).  Grains move by a small random velocity each step (quasi-static DEM-like motion, 1e-5 radius per step),
+outside the timed part.
 
     python benchmarks/bench_flow.py --sizes 1000 10000 100000 --steps 200
 
 Times are CPU (process_time: the machine is shared) and wall, per pore-step: means over the timed steps (any
-refactorisation inside them included) and medians.  The "baseline" rows run the same (current) solver code on
-the network in Qhull's numbering with SuperLU's MMD ordering, in the same process: they isolate what the spatial
-numbering and the nested-dissection ordering bring (the other solver changes are in both; benchmarks/results/
-flow.md also compares with the previous solver code).  The forces are the chord rule plus the throat shear, as
-in FluidEffect.  The coupled step is timed for the current model and the previous one (PFC damping, no throat
-shear) in the same process.  Prints a table, the bars of issue 4 and, as the last line, one JSON object with the
-figures.
+refactorisation inside them included) and medians.  The "baseline" rows run the same solver code on the network
+in Qhull's numbering with SuperLU's MMD ordering, in the same process: they isolate what the spatial numbering and
+the nested-dissection ordering bring (everything else is the same in both).  The forces are the chord rule plus
+the throat shear, as in FluidEffect.  The coupled step is timed for the current model and, in the same process,
+for the model without the throat shear and with PFC damping (rows "previous").  Prints a table, the speed bars
+(CPU time at the largest size: 0.3 us per pore-step with conductances refreshed every 100 steps, 0.8 us refreshed
+every step) and, as the last line, one JSON object with the figures.
 """
 from __future__ import annotations
 
@@ -145,8 +145,8 @@ def run(box, pos, rad, steps, refresh, solver, dt=1e-7, drained=True, seed=1, wa
 def coupled(n=1000, steps=300, repeats=5, fluid_kw=None, seed=0, throat_shear=True):
     """ms per coupled DEM + fluid step against the dry DEM step on the same compacted packing (same process,
     same dt: the DEM's own, or the smaller step that ``add_fluid`` sets when the fluid coupling needs it, for both
-    runs).  ``throat_shear=False`` with ``fluid_kw["damping_reference"] = "rest"``: the model before the throat
-    shear and the relative damping (the baseline of their cost).  Returns dict."""
+    runs).  ``throat_shear=False`` with ``fluid_kw["damping_reference"] = "rest"``: the model without the throat
+    shear and with damping relative to rest (the baseline of their cost).  Returns dict."""
     from workflows.jobs.fluid_job import FLUID, add_fluid, dense_packing
 
     sim = dense_packing(grains=n, seed=seed)
