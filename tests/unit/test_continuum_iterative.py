@@ -90,7 +90,7 @@ def test_iterative_matches_direct(symmetric):
     K, b, n_u, B = _biot_step_system(symmetric=symmetric)
     x_ref = _direct_reference(K, b)
     x, stats = solve_block_iterative(K, b, n_u, rtol=1e-12, near_nullspace=B)
-    # issue brief: relative difference to the direct solve < 1e-8; a backward error of 1e-12 on this small,
+    # target: relative difference to the direct solve < 1e-8; a backward error of 1e-12 on this small,
     # well-conditioned-after-scaling system gives a forward error far below that
     rel = np.linalg.norm(x - x_ref) / np.linalg.norm(x_ref)
     assert rel < 1e-8, rel
@@ -123,7 +123,7 @@ def test_fits_direct_calibration():
     assert fits_direct(148_739, 2, 30 * 148_739, mem_bytes=gb)
     assert fits_direct(1_000_000, 2, 30 * 1_000_000, mem_bytes=gb)
     assert not fits_direct(3_000_000, 2, 30 * 3_000_000, mem_bytes=gb)
-    # the issue asks for a ~200k-DOF 3D problem on the iterative path
+    # a ~200k-DOF 3D problem goes to the iterative path (its direct factor does not fit)
     assert not fits_direct(200_000, 3, 80 * 200_000, mem_bytes=gb)
     assert fits_direct(20_000, 3, 80 * 20_000, mem_bytes=gb)
     with pytest.raises(ValueError, match="n_dofs"):

@@ -41,7 +41,8 @@ def test_sealed_compression_conserves_fluid_through_rebuilds():
         if k in (100, 200):
             fl.rebuild()                # forced rebuilds in the middle of the transient
         M = _conserved(fl)
-        # issue bar: 1e-10 relative per step, through rebuilds too (contents copied / redistributed exactly)
+        # conservation to rounding, 1e-10 relative per step, through rebuilds too (contents copied / redistributed
+        # exactly)
         assert abs(M - prev) <= 1e-10 * M0
         prev = M
     assert fl.n_rebuilds >= 2

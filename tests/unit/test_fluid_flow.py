@@ -56,7 +56,8 @@ def test_sealed_sample_conserves_fluid_every_step(dt):
         M0 = m.sum()
         fs.step(dt, p, m, V_old, geo.area, geo.cond, fixed, pf, src)
         V_old = geo.area.copy()
-        # issue bar: 1e-10 relative per step in a sealed sample (contents are updated with antisymmetric fluxes)
+        # conservation to rounding, 1e-10 relative per step in a sealed sample (contents are updated with
+        # antisymmetric fluxes)
         assert abs(m.sum() - M0) <= 1e-10 * M0
         assert np.all(np.isfinite(p))
     # rigid grains in a fixed sealed box: total pore area is invariant, so the mean pressure stays ~0:

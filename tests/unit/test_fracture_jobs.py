@@ -69,7 +69,7 @@ def test_regime_map_scene(tmp_path):
 
 @pytest.mark.parametrize("spatial_sort", [False, True])
 def test_hard_case_high_capillary_pressure_soft_contacts(monkeypatch, spatial_sort):
-    # Issue 7 hard case: gas pressure far above the confining stress against soft contacts (kn = 1e5 N/m: the
+    # Hard case: gas pressure far above the confining stress against soft contacts (kn = 1e5 N/m: the
     # confining stress alone gives overlaps of 0.01 r; a gas pressure p pushes a grain with ~2 p r, an overlap of
     # ~2 p r / kn = 0.4 r at 2e4 Pa).  Water "flow": the displaced water must flow out through the throats, which
     # is what holds the grains back.  Expected: the run completes (no InstabilityError: overlap ratio < 0.9,

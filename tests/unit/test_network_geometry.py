@@ -89,7 +89,7 @@ def test_periodic_pore_areas_and_tiling():
 @pytest.mark.parametrize("case", [0, 1, 2])
 def test_uniform_pressure_point_contact_walls(case):
     # default convention: every grain (wall-touching ones too) gets zero net force from a uniform pressure,
-    # and each wall exactly p times its length (1e-12: rounding, issue bar)
+    # and each wall exactly p times its length (1e-12: rounding)
     name, pos, rad, box = _packings()[case]
     net = build_network(pos, rad, walls=box)
     geo = _geometry(net, pos, rad, box)
@@ -119,7 +119,7 @@ def test_uniform_pressure_no_net_force_on_interior_grains(case):
                      (pos[:, 1] - rad <= box[2]) | (pos[:, 1] + rad >= box[3]))
     scale = p0 * rad[:, None]
     # chords of an interior grain close exactly (bit-identical shared edge directions): 1e-12 relative
-    # (the issue's bar) to p r, the size of one pore's push
+    # (rounding) to p r, the size of one pore's push
     assert np.all(np.abs(F[~touching_wall]) <= 1e-12 * scale[~touching_wall]), name
     # each wall carries p times its length (dry chords of wall-overlapping grains go through the grains)
     W, H = box[1] - box[0], box[3] - box[2]
@@ -140,7 +140,7 @@ def test_periodic_uniform_pressure_zero_force_on_all_grains():
     F = np.zeros((len(rad), 2))
     pressure_forces(net.tris, net.tshift, geo.vpos, geo.vrad, net.vgrain, geo.h, net.edge_wall,
                     np.full(net.n_pores, 1e6), F, np.zeros((4, 2)))
-    # every grain is interior in a periodic cell: 1e-12 relative to p r (issue bar)
+    # every grain is interior in a periodic cell: 1e-12 relative to p r (rounding)
     assert np.abs(F).max() <= 1e-12 * 1e6 * R
 
 

@@ -56,7 +56,7 @@ def test_fluid_forces_sum_to_zero_in_a_pressure_gradient(seed, overlap):
 
 def test_uniform_pressure_throat_shear_is_zero():
     # a uniform pressure has no drop across any throat: with or without the shear every grain and wall gets
-    # the same force to rounding, 1e-12 relative to p r (the uniform-pressure bar of issue 4)
+    # the same force to rounding, 1e-12 relative to p r (the uniform-pressure bar: zero net force to rounding)
     box, pos, rad, net, geo = _network(3)
     p = np.full(net.n_pores, 4e5)
     F, WF = _forces(net, geo, len(rad), p)

@@ -27,7 +27,7 @@ def test_results_contract(rve_run):
         # the spread is a sample std over two different seeds: > 0 for the drained K
         assert a["K_pa_std"] > 0
         assert "curves" in f["upscaling"] and "K" in f["upscaling/curves"]
-        # checks of issue 5: identities 2 %, alpha 1 %, M 2 %, SPD, linear regime
+        # the job's checks: identities 2 %, alpha 1 %, M 2 %, SPD, linear regime
         for name in ("biot_identity_Ku", "biot_identity_B", "rigid_grains_alpha", "rigid_grains_M",
                      "permeability_spd"):
             assert bool(f["checks"][name].attrs["passed"]), (name, f["checks"][name].attrs["detail"])

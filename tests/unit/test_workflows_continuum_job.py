@@ -18,9 +18,9 @@ from workflows.schema import SceneError
 SMALL = {
     # terzaghi: ny 40 instead of 80 (error measured 1.5e-3 at 40 cells, 14:27 UTC; bound 5e-3)
     "terzaghi": ({"ny": 40, "n_out": 12}, "terzaghi_pressure_rel_l2", 5e-3),
-    # mandel: 20 cells across instead of 40 (peak error measured 1.7e-4; bound 5e-3 as issue 2's 0.5 %)
+    # mandel: 20 cells across instead of 40 (peak error measured 1.7e-4; bound 5e-3, the accuracy target 0.5 %)
     "mandel": ({"nx": 20, "ny": 2, "n_out": 40}, "mandel_centre_peak_rel", 5e-3),
-    # cryer: the scene's own 512-tet octant (peak error measured 0.83 % with 40 steps; issue 2 asks 2 %)
+    # cryer: the scene's own 512-tet octant (peak error measured 0.83 % with 40 steps; the accuracy target is 2 %)
     "cryer": ({"n_steps": 40, "n_out": 40}, "cryer_centre_overshoot_rel", 2e-2),
     # layered bed: coarser layers; the final settlement is the drained 1D value within 5 % (measured 0.9995)
     "layered-bed": ({"nx": 4, "ny_per_layer": 4, "n_out": 12}, "layered_settlement_consolidation", None),
@@ -75,13 +75,13 @@ def test_builtin_scene_runs_and_matches_analytic(scene, tmp_path):
             assert pc.max() > pc[0] * (1.3 if scene == "cryer" else 1.01)
             assert "curve_centre_pressure" in g["analytic"]
         else:
-            # the fluid volume balance is recorded per step; 1e-8 is issue 2's target (measured 9.4e-9 on this
-            # reduced mesh and 2.3e-8 on the scene's own, 14:27 UTC: the bound here is 1e-6, the 1e-8 target is
+            # the fluid volume balance is recorded per step; 1e-8 is the target (measured 9.4e-9 on this
+            # reduced mesh and 2.3e-8 on the scene's own: the bound here is 1e-6, the 1e-8 target is
             # the core's to meet and is reported by the scene's check)
             assert "residual_rel" in g["volume_balance"]
             assert float(f["checks/layered_volume_balance_rel"].attrs["value"]) < 1e-6
             assert 0.95 <= value <= 1.001
-            # pressure within its physical bounds 0 <= p <= eta q to 2 % (issue 2; measured 4e-4)
+            # pressure within its physical bounds 0 <= p <= eta q to 2 % (the target; measured 4e-4)
             assert float(f["checks/layered_pressure_within_bounds"].attrs["value"]) < 0.02
             # three materials, one per layer, the clay 1e6 times less permeable than the sand
             ks = sorted(float(m.attrs["permeability_m2"]) for m in g["material"].values())

@@ -1,4 +1,4 @@
-"""The cost-accuracy job (issue 8, item 4): its error budget arithmetic, and a small run end to end."""
+"""The cost-accuracy job: its error budget arithmetic, and a small run end to end."""
 import h5py
 import numpy as np
 import pytest

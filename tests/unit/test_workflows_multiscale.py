@@ -23,7 +23,7 @@ SMALL = {"packing": {"grains": 120}, "run": {"report": True}}
 # ------------------------------------------------------------------------------------------- pure functions
 def test_settlement_error_picks_the_worst_time_after_tv_min():
     # synthetic histories: continuum s_c(t) = 1 - exp(-t); grain = s_c + 0.03 at t = 0.5 and + 0.5 at t = 0.001.
-    # With c = H = 1, Tv = t: the t = 0.001 spike (Tv < 0.02) is excluded by the definition (issue 8), so the
+    # With c = H = 1, Tv = t: the t = 0.001 spike (Tv < 0.02) is excluded by the definition, so the
     # error is exactly 0.03 / s_final = 0.03 (s_final = 1), which fails a 2 % tolerance and passes 5 %.
     tc = np.linspace(0.0, 2.0, 2001)
     sc = 1.0 - np.exp(-tc)
@@ -110,7 +110,7 @@ def test_report_has_its_figures_and_every_table_number_is_in_results_h5(small_ru
     page = (small_run / "report" / "index.html").read_text()
     p = _Tables()
     p.feed(page)
-    # the figures the issue asks for: settlement vs time with its difference, pressure profiles with theirs
+    # the report's cross-check figures: settlement vs time with its difference, pressure profiles with theirs
     assert {"settlement.png", "pressure_profiles.png"} <= set(p.imgs)
     for img in p.imgs:
         assert (small_run / "report" / img).stat().st_size > 1000
@@ -216,7 +216,7 @@ def test_users_packing_file_is_compacted_to_the_scene_stress(tmp_path):
 
 
 def test_spread_seeds_same_on_dask_as_local():
-    # issue 8 item 5: a sweep gives the same results on a Dask cluster as in the local pool; each task carries its
+    # a sweep gives the same results on a Dask cluster as in the local pool; each task carries its
     # seed and the DEM/Darcy measurement is deterministic (dry packing + direct solve), so equal to the last bit.
     pytest.importorskip("dask.distributed")
     from dask.distributed import Client, LocalCluster

@@ -7,7 +7,7 @@ Expected values:
   statement's precision, not a published number).
 - The series (roots of the characteristic equation) must equal an independent numerical Laplace inversion
   (fixed Talbot) of the same transform to ~1e-7 (Talbot with 48 nodes is accurate to ~1e-9 here).
-- FE: the issue asks for the centre-pressure overshoot within 2 % of the exact peak.
+- FE: the accuracy target puts the centre-pressure overshoot within 2 % of the exact peak.
 """
 import time
 
@@ -112,7 +112,7 @@ def test_cryer_fe_centre_overshoot_within_two_percent():
     sol, pc, exact = _cryer_fe(nrefs=3, n_steps=60)
     t_pk, p_pk = exact.peak()
     i = int(np.argmax(pc))
-    # issue 2: Cryer centre-pressure overshoot within 2 % of the exact peak.  Measured when written: +0.9 % on
+    # accuracy target: Cryer centre-pressure overshoot within 2 % of the exact peak.  Measured: +0.9 % on
     # this 512-tet octant (3,072 DOFs), +0.1 % on 4,096 tets (nrefs = 4, 22 s) - the error converges.
     assert abs(pc[i] / p_pk - 1.0) < 0.02, (pc[i] / exact.p0, p_pk / exact.p0)
     # the peak is where it should be: within one output spacing (2.5 % of 0.15 R^2/c ~ 6 % of t_peak) + 5 %
@@ -136,9 +136,9 @@ def test_cryer_fe_iterative_path_matches_direct():
 
 
 def test_cryer_fe_default_cure_keeps_overshoot_within_two_percent():
-    # issue 2 with the DEFAULT scheme (first_step="auto"): the early-time cure must not damp the Mandel-Cryer
-    # peak by more than 2 %.  Measured when written: -1.5 % on this 512-tet octant (3,072 DOFs; -8.8 % with the
-    # cure that stayed on while c dt/h^2 was small), -0.0 % on nrefs = 4 (20,604 DOFs, 17 s)
+    # the same target with the DEFAULT scheme (first_step="auto"): the early-time cure must not damp the Mandel-Cryer
+    # peak by more than 2 %.  Measured: -1.5 % on this 512-tet octant (3,072 DOFs; -8.8 % with a
+    # cure kept on while c dt/h^2 is small), -0.0 % on nrefs = 4 (20,604 DOFs, 17 s)
     sol, pc, exact = _cryer_fe(nrefs=3, n_steps=60, first_step="auto")
     t_pk, p_pk = exact.peak()
     i = int(np.argmax(pc))

@@ -1,5 +1,5 @@
-"""Hard cases of issue 2: (a) a tiny first step, (b) nearly undrained-incompressible sediment, (c) a layered bed
-with large contrasts, (d) bad input.  Each test says where its expected value and tolerance come from."""
+"""Hard cases of the continuum solver: (a) a tiny first step, (b) nearly undrained-incompressible sediment, (c) a
+layered bed with large contrasts, (d) bad input.  Each test says where its expected value and tolerance come from."""
 import numpy as np
 import pytest
 
@@ -23,11 +23,11 @@ def test_tiny_first_step_stays_within_physical_bounds(scheme):
     mat, pr = terzaghi()
     h = H / 40
     p0 = analytic.terzaghi_p0(mat, 1.0)
-    dt0 = 1e-4 * h ** 2 / mat.c                       # issue 2: c dt / h^2 <= 1e-4 at the drained boundary
+    dt0 = 1e-4 * h ** 2 / mat.c                       # the hard case: c dt / h^2 <= 1e-4 at the drained boundary
     times = np.geomspace(dt0, 1e4 * dt0, 25)
     sol = solve(pr, times, scheme=scheme, dt0=dt0)
     assert sol.stats["first_step_ratio"] == pytest.approx(1e-4, rel=1e-9)
-    # issue 2: within 2 % of the physical bounds [0, p0] at every output (measured: max 0.0 % above p0, min 0)
+    # target: within 2 % of the physical bounds [0, p0] at every output (measured: max 0.0 % above p0, min 0)
     assert sol.pressure.max() <= 1.02 * p0
     assert sol.pressure.min() >= -0.02 * p0
     # and the cure costs little accuracy later: Terzaghi at Tv = 0.1 on this coarse mesh within 1 %
@@ -100,7 +100,7 @@ def test_layered_bed_stable_and_volume_balance_closed():
     # (measured: 0.95 % above, 0.03 % below; plain P2-P1 overshoots 47 % here)
     assert np.all(np.isfinite(sol.pressure))
     assert sol.pressure.max() <= 1.02 * p0max and sol.pressure.min() >= -0.02 * p0max
-    # issue 2: the fluid volume balance closes to 1e-8 relative: storage change minus the volume that entered
+    # target: the fluid volume balance closes to 1e-8 relative: storage change minus the volume that entered
     # (flux + drained boundaries), summed over the run, relative to the total volume moved (measured ~4e-10)
     vb = sol.volume_balance
     assert np.max(vb["cumulative_relative"]) <= 1e-8

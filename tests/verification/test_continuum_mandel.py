@@ -2,8 +2,8 @@
 
 Set: BENCHMARKS.md (MOOSE = PETSc ex53): a = 1, b = 0.1, lambda = 0.5, G = 0.75, alpha = 0.6, M = 4.705882,
 k/mu = 1.5, F = 1 (force on each half-width a; total 2F), a textbook set with B = 1.048 > 1 (allow_textbook).
-Tolerances: issue 2 asks the centre-pressure peak (the Mandel-Cryer rise) within 0.5 % of the exact peak at the
-right time; displacements are held to 1 % of their magnitude.
+Tolerances: the accuracy target puts the centre-pressure peak (the Mandel-Cryer rise) within 0.5 % of the exact peak at
+the right time; displacements are held to 1 % of their magnitude.
 """
 import numpy as np
 import pytest
@@ -68,7 +68,7 @@ def test_centre_pressure_peak_value_and_time(mandel):
     # parabola through the three samples around the numerical maximum
     c2, c1, c0 = np.polyfit(tt[j - 1:j + 2], pp[j - 1:j + 2], 2)
     t_num, p_num = -c1 / (2 * c2), c0 - c1 ** 2 / (4 * c2)
-    # issue 2: peak within 0.5 % (measured ~0.02 %); time within 5 % (the peak is flat: 1 % of its height
+    # accuracy target: peak within 0.5 % (measured ~0.02 %); time within 5 % (the peak is flat: 1 % of its height
     # spans about +-20 % in time)
     assert p_num == pytest.approx(p_peak, rel=5e-3)
     assert t_num == pytest.approx(t_peak, rel=5e-2)

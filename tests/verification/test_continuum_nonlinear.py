@@ -68,7 +68,7 @@ def test_davis_raymond():
         pT = analytic.terzaghi_pressure(r.z_nodes, t_ref, ref, 1.0, H) / analytic.terzaghi_p0(ref, 1.0)
         p_dr = sf - sf * (s0 / sf) ** pT
         err = np.max(np.abs(r.pressure[i] - p_dr)) / q
-        assert err < 0.01, f"Tv = {T}: max |p - p_DR| / q = {err:.3g}"       # the 1 % of the load
+        assert err < 0.01, f"Tv = {T}: max |p - p_DR| / q = {err:.3g}"       # target: 1 % of the load
         if T >= 0.05:    # the settlement to the same 1 % once the drained layer spans a few cells (h = H/20)
             s_dr = a * H * np.log(sf / s0) * analytic.terzaghi_degree(t_ref, ref, H)
             assert abs(r.settlement[i] / s_dr - 1.0) < 0.01

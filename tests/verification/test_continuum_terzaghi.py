@@ -1,9 +1,9 @@
 """Terzaghi consolidation of a column against the series solution (continuum.analytic).
 
 Set: BENCHMARKS.md (MOOSE porous_flow): h = 10 m, lambda = 2, G = 3, alpha = 0.6, M = 16, k/mu = 1.5, q = 1.
-Tolerances: issue 2 asks for a relative L2 pressure error <= 1e-3 at Tv = 0.01, 0.1 and 1; the settlement is held
-to the same 1e-3.  The column is 1D-like (one element across), P2-P1 with 160 cells over the height, default
-scheme (BDF2, early-time cure "auto") with steps growing by 1.07 from dt0 = t(Tv = 0.01) / 500.
+Tolerances: the accuracy target is a relative L2 pressure error <= 1e-3 at Tv = 0.01, 0.1 and 1; the settlement is held
+to the same 1e-3.  The column is 1D-like (one element across), P2-P1 with 160 cells over the height, default scheme
+(BDF2, early-time cure "auto") with steps growing by 1.07 from dt0 = t(Tv = 0.01) / 500.
 """
 import numpy as np
 import pytest
@@ -54,7 +54,7 @@ def test_undrained_initial_state(terzaghi_solution):
 @pytest.mark.parametrize("i", [1, 2, 3])
 def test_pressure_l2_error(terzaghi_solution, i):
     mat, times, sol = terzaghi_solution
-    # issue 2: relative L2 pressure error <= 1e-3 at Tv = 0.01, 0.1, 1 (measured 3.7e-4, 2.8e-4, 5.2e-4)
+    # accuracy target: relative L2 pressure error <= 1e-3 at Tv = 0.01, 0.1, 1 (measured 3.7e-4, 2.8e-4, 5.2e-4)
     assert rel_l2(sol, i, mat, times[i]) <= 1e-3
 
 

@@ -1,4 +1,4 @@
-"""Hard cases of issue 3: very stiff contacts, a 10:1 size ratio, initial overlaps, a grain leaving the
+"""Hard cases of the DEM: very stiff contacts, a 10:1 size ratio, initial overlaps, a grain leaving the
 domain, a run that blows up.  Each either runs stably or stops with an InstabilityError that names the
 grain, the overlap ratio and dt against the critical step; no NaN is ever left unreported.
 """

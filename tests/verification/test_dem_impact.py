@@ -49,5 +49,5 @@ def test_undamped_duration_is_pi_sqrt_mstar_over_kn():
     dur, tc, e_meas, dt = _impact(1.0)
     r = 1e-3
     m = 2650 * math.pi * r * r
-    # closed form of the issue: pi sqrt(m*/kn), m* = m/2; same 2 dt resolution as above
+    # closed form of a linear spring: pi sqrt(m*/kn), m* = m/2; same 2 dt resolution as above
     assert abs(dur - math.pi * math.sqrt(m / 2 / 1e6)) <= 2 * dt

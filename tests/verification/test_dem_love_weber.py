@@ -1,4 +1,4 @@
-"""Love-Weber average stress equals the wall stress in a static packing (within 1 %, issue 3).
+"""Love-Weber average stress equals the wall stress in a static packing (within 1 %).
 
 The identity sum_p sum_c (x_c - x_p) f_c = sum_walls x_c f_c holds exactly when every grain is in
 equilibrium, so the agreement is limited by the unbalanced force left after settling (here < 1e-4).

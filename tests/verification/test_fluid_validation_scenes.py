@@ -1,4 +1,4 @@
-"""The seed's fluid validation tests (issue 4) on small packings, against their analytic expectations.
+"""The seed's fluid validation tests on small packings, against their analytic expectations.
 The full-size scenes are workflows/scenes/{isochoric-pressurization,inflow-outflow,uniaxial-pressurization,
 consolidation}.toml; these run the same functions (workflows.jobs.fluid_job) on fewer grains."""
 import numpy as np
@@ -17,13 +17,13 @@ def _cfg(grains, aspect=1.0):
 def test_isochoric_wall_stress_rises_by_alpha_dp():
     pk, fd = _cfg(150)
     out = J.run_isochoric(pk, fd, [3e4, 6e4, 9e4], 400)
-    # rigid grains: Biot alpha = 1 (EQUATIONS.md); the issue's tolerance is 2 %
+    # rigid grains: Biot alpha = 1 (EQUATIONS.md); the scene's tolerance is 2 %
     assert abs(out["slope"] - 1.0) <= 0.02
     # the effective (contact) stress is unchanged by a uniform pressure: within 2 % of the compaction stress
     eff = out["eff_stress"].mean(axis=1)
     assert np.all(np.abs(eff - eff[0]) <= 0.02 * eff[0])
     # started at rest (fluid_start.equilibrate): the sealed sample holds its pressure to 1e-3 of the range, so each
-    # stage reaches its target (2 %, the scene's tolerance; an unrested start had reached 64.9 kPa for 20 kPa)
+    # stage reaches its target (2 %, the scene's tolerance; an unrested start reaches 64.9 kPa for 20 kPa)
     assert out["sealed_drift"] <= 1e-3
     assert np.all(np.abs(out["p"][1:] - out["targets"]) <= 0.02 * out["targets"])
 
@@ -31,26 +31,26 @@ def test_isochoric_wall_stress_rises_by_alpha_dp():
 def test_inflow_outflow_plateaus_and_return():
     pk, fd = _cfg(150)
     out = J.run_inflow_outflow(pk, fd, [1e-5, -1e-5], 200, 300)
-    # plateau dp = M dVf / V with M = Kf / phi (rigid skeleton): issue tolerance 2 %
+    # plateau dp = M dVf / V with M = Kf / phi (rigid skeleton): the scene's tolerance, 2 %
     assert abs(out["plateaus"][0] - out["expected"][0]) <= 0.02 * out["expected"][0]
-    # outflow returns the sample to its start: within 1 % of the plateau (issue)
+    # outflow returns the sample to its start: within 1 % of the plateau (the scene's tolerance)
     assert abs(out["plateaus"][1]) <= 0.01 * out["expected"][0]
 
 
 def test_uniaxial_pressurization_matches_1d_diffusion():
     pk, fd = _cfg(200, aspect=0.3)
     out = J.run_uniaxial(pk, fd, 1e4, 0.5, 1000)
-    # width-averaged p(x,t) vs the 1D series with D = k M / mu measured on the same network: issue bar 5 %
+    # width-averaged p(x,t) vs the 1D series with D = k M / mu measured on the same network: the scene's bar, 5 %
     assert out["l2"] <= 0.05, out["l2"]
 
 
 def test_consolidation_column_matches_terzaghi():
     # The shipped `consolidation` scene (200 grains, 2:1 column, load 2e4 Pa on 1e5 Pa, preload 1.5 x the load,
     # w0 = 1e-5 m), seed 0, against Terzaghi with E_oed, b and k measured on the same packing, for the load the
-    # servo wall applied (superposed step solutions).  Issue 4's bars: settlement error <= 5 % of s_inf for
+    # servo wall applied (superposed step solutions).  The bars: settlement error <= 5 % of s_inf for
     # Tv >= 0.02 (measured 4.3 %; seeds 1, 2: 2.4 %, 3.2 %), deep pore pressure right after loading within 2.5 %
     # of the load (measured 0.4 %; seeds 1, 2: 0.3 %, 1.1 %; with PFC's damping, which holds load against the
-    # creeping column, and without the throat shear it was 2.3 % below).
+    # creeping column, and without the throat shear it is 2.3 % below).
     pk = J.PACKING.defaults()
     pk.update(grains=200, aspect=2.0)
     fd = J.FLUID.defaults()
@@ -118,7 +118,7 @@ def test_free_grain_inflow_plateau_is_the_storage_plateau():
     # (2) the plateau is dVf / (S V), S = phi / Kf + b / E_oed from the sample's own drained path.  Bound 12 %: the
     #     seed-to-seed spread (sd) of E_oed of a 150-grain packing for a 5 kPa step (4.43, 3.99, 5.08 MPa on seeds
     #     0-2), the size of the contact-network noise by which two load paths of one sample (wet, dry) can differ;
-    #     the issue's 3 % is the 300-grain scene's check (plateau_storage);
+    #     3 % is the 300-grain scene's check (plateau_storage);
     # (3) the grains are free: a held skeleton gives the rigid plateau Kf dVf / Vp, which S puts ~2000 x higher
     #     here: the plateau must lie below 10 x the storage share phi / (Kf S) of the rigid one, and grains moved.
     pk, fd = _cfg(150)

@@ -170,7 +170,7 @@ def _close_throat(sim, tp, t, steps, overshoot=1.5):
 
 @pytest.mark.parametrize("water", ["passive", "flow"])
 def test_throat_closes_under_meniscus(water):
-    # Issue 7 hard case: a throat that closes while a meniscus sits in it.  A gas-water throat between two grains
+    # Hard case: a throat that closes while a meniscus sits in it.  A gas-water throat between two grains
     # (gap ~0.05 r) is closed by moving one grain onto the other, 1.5 gaps in 20 steps (overlap 0.025 r at the
     # end), with the gas at 1.5 kPa (below every entry pressure on the front: no invasion).  Expected at every
     # step, from the stated model (two_phase docstring):

@@ -1,6 +1,6 @@
 """RVE tests on a random periodic packing: Biot's identities between independent tests and rigid-grain theory.
 
-Expected values (EQUATIONS.md; issue 5): with rigid grains and the chord-rule fluid force, alpha = 1 within 1 %,
+Expected values (EQUATIONS.md): with rigid grains and the chord-rule fluid force, alpha = 1 within 1 %,
 M = Kf/phi within 2 %, and between independent tests Ku = K + alpha^2 M and B = alpha M / Ku within 2 %.
 The packing is in the rigid-grain regime, kn/p = 1e4 (overlaps ~1e-4 of a diameter): the undrained test then
 sees the pore area change by the cell's area change up to the overlap lenses, an O(sqrt(p/kn)) effect that was
