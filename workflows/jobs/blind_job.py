@@ -56,7 +56,8 @@ BLIND = Section("blind", [
         lo=0.0, lo_open=True, hi=1.0),
     Key("boundary_seeds", "ints", [200, 201, 202], "packing seeds of the platen-layer tests (none a column's)",
         lo=0),
-    Key("boundary_grains", "int", 600, "grains of each platen-layer test column", lo=100, hi=200000),
+    Key("boundary_grains", "int", 1000, "grains of each platen-layer test column (the validation columns' size: "
+        "the platen layers are measured on columns of the same geometry)", lo=100, hi=200000),
     Key("boundary_layer_diameters", "float", 4.0, "thickness of the platen layers in mean grain diameters",
         lo=1.0, hi=50.0),
     Key("t_end_tc", "float", 1.0, "duration in units of the predicted H^2 / c", lo=0.0, lo_open=True),
