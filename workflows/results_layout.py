@@ -59,6 +59,8 @@ REDUCED: dict[str, dict] = {
     "rve-stress-path": {"packing": {"grains": 60}, "rve": {"seeds": [0, 1], "stress_levels_pa": [5.0e4, 1.0e5],
                                                           "workers": 1}},
     "terzaghi": {"continuum": {"ny": 10, "n_out": 8}},
+    "undrained-loading": {"packing": {"grains": 100}, "undrained": {"across_diameters": 8.0, "hold_transits": 4.0,
+                                                                    "profiles": 8, "records": 20}},
     "uniaxial-pressurization": {"packing": {"grains": 100}, "uniaxial": {"n_steps": 200}},
 }
 
