@@ -59,3 +59,9 @@ def test_soft_fluid_tells_the_storage_term(runs):
     assert abs(g["B_measured"] / th["B_alpha2"] - 1.0) > TOL
     # for water the two storage terms are indistinguishable (B ~ 1 either way): only the soft fluid tests b
     assert abs(w["theory"]["B_alpha2"] / w["theory"]["B"] - 1.0) < 0.1 * TOL
+
+
+def test_soft_fluid_stiffer_than_water_is_refused():
+    bad = dict(SCENE, undrained=dict(SCENE["undrained"], gassy_bulk_modulus_pa=3e9))
+    with pytest.raises(ValueError, match=r"\[undrained\] gassy_bulk_modulus_pa = 3000000000.0 Pa"):
+        U.validate(bad)

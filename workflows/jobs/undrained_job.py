@@ -49,7 +49,7 @@ stable step without drainage credit (that of the scene's viscosity: a sealed sam
 damping is relative to rest (a sealed sample does not creep; the column's rigid modes need damping against rest
 to die out).  The skeleton's own rearrangement runs at the drained wave speed: with water the hold is only ~0.4
 drained transits ``H / sqrt(E_oed / rho_bulk)`` (recorded as ``hold_over_drained_transit``), and the skeleton
-still carries more than its relaxed share (mean p / q on the shipped sample: 0.9955 at 16, 0.9984 at 64
+still carries more than its relaxed share (mean p / q on the shipped sample: 0.9957 at 16, 0.9984 at 64
 undrained transits against B = 0.9994): B and E_u of water come out below the theory by a few 1e-3 and ~1 %.
 
 Checks: ``skempton_b_<fluid>`` = |B_measured / B_theory - 1| and ``undrained_modulus_<fluid>`` =
@@ -339,7 +339,7 @@ def report(h5, rep) -> None:
                      float(a["undrained_modulus_measured_pa"]), float(a["hold_over_transit"])])
     ax.set_xlabel("t / undrained wave transit (each fluid's)")
     ax.set_ylabel("p / q")
-    ax.legend(fontsize=7, loc="center right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     rep.figure(fig, "undrained_pressure", "pore pressure over the load vs time, with the theory's B")
     rep.table("B and E_u", ["fluid", "Kf (Pa)", "B theory", "B measured", "B with alpha^2", "E_u theory (Pa)",
                             "E_u measured (Pa)", "hold / transit"], rows)
