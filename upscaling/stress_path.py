@@ -339,7 +339,7 @@ def _targets(levels, preconsolidation_pa, ocr):
 def stress_path_sample(prep: dict, n_grains: int, seed: int, stress_levels_pa: Sequence[float],
                        increment_pa: float, preconsolidation_pa: float = 0.0, ocr: float = 1.0,
                        isotropic_pa: float = 0.0, fluid: dict | None = None, settings: dict | None = None,
-                       branches=BRANCHES) -> dict:
+                       branches=BRANCHES, reload_from_pa: float = 0.0) -> dict:
     """One seed of the protocol at every stress level.  ``prep``: the fields of :class:`SedimentPreparation`;
     ``preconsolidation_pa`` (> 0: the same sigma'_v,max for every level) or else ``ocr`` (sigma'_v,max = ocr *
     level); ``isotropic_pa``: the isotropic compaction stress (0: the preparation's compaction stress, capped at
@@ -348,7 +348,11 @@ def stress_path_sample(prep: dict, n_grains: int, seed: int, stress_levels_pa: S
 
     One K0 loading path runs from the isotropic state through the levels (the virgin states) and the
     preconsolidation stresses in increasing order; each reloading state is a clone unloaded from its
-    sigma'_v,max.  Returns plain data: ``{branch: {quantity: list per level}}``, ``history`` (per level, the rows
+    sigma'_v,max, or, with ``reload_from_pa`` > 0 (one ``preconsolidation_pa`` for all levels), the states of one
+    reloading path: unloaded from sigma'_v,max to ``reload_from_pa`` (<= the smallest level), then reloaded level
+    by level -- the history of a bed point under a surface load on an overconsolidated bed, whose reloading
+    stiffness falls as the stress approaches sigma'_v,max again (hysteresis: a state unloaded straight to a level
+    is stiffer, just past its reversal).  Returns plain data: ``{branch: {quantity: list per level}}``, ``history`` (per level, the rows
     of ``HISTORY_COLUMNS`` of its reloading state), ``virgin_overshoot`` (the largest relative excursion of the
     virgin path beyond a target), ``isotropic_pa``, ``wall_s``, ``n_grains``, ``seed``."""
     t0 = time.perf_counter()
@@ -377,7 +381,7 @@ def stress_path_sample(prep: dict, n_grains: int, seed: int, stress_levels_pa: S
             entry = _branch_entry(sim, increment_pa, ps, fl, stop)
             for i in np.flatnonzero(levels == stop):
                 out["virgin"][i] = entry
-        for i in np.flatnonzero(smax == stop):
+        for i in np.flatnonzero(smax == stop) if not reload_from_pa else ():
             s = clone(sim)
             r = list(rows)
             if levels[i] < stop * (1 - ps.stress_rtol):                   # unloading to sigma'_v,max / OCR
@@ -388,6 +392,9 @@ def stress_path_sample(prep: dict, n_grains: int, seed: int, stress_levels_pa: S
                 out["reloading"][i] = _branch_entry(s, increment_pa, ps, fl, stop)
             if "unloading" in branches:
                 out["unloading"][i] = _branch_entry(s, -increment_pa, ps, fl, stop)
+    if reload_from_pa:
+        _reload_path(sim, levels, float(reload_from_pa), increment_pa, ps, fl, float(smax[0]), rows, h_ref, out,
+                     hist, branches)
     res = {"n_grains": int(sim.grains.n), "seed": int(seed), "isotropic_pa": iso, "increment_pa": float(increment_pa),
            "levels": levels.tolist(), "preconsolidation": smax.tolist(), "history": hist,
            "history_columns": HISTORY_COLUMNS, "virgin_overshoot": over, "prep": asdict(pp),
@@ -397,6 +404,25 @@ def stress_path_sample(prep: dict, n_grains: int, seed: int, stress_levels_pa: S
     log.info("stress path: %d grains, seed %d, %d levels in %.1f s", res["n_grains"], seed, len(levels),
              res["wall_s"])
     return res
+
+
+def _reload_path(sim, levels, reload_from, increment_pa, ps, fl, sigma_max, rows, h_ref, out, hist, branches):
+    """The reloading states of one path (``stress_path_sample``, ``reload_from_pa``): ``sim`` at sigma'_v,max."""
+    if not (0 < reload_from <= levels.min() * (1 + ps.stress_rtol)):
+        raise ValueError(f"reload_from_pa = {reload_from} Pa; expected 0 < reload_from_pa <= the smallest stress "
+                         f"level {levels.min():.6g} Pa")
+    s = clone(sim)
+    uniaxial_to(s, reload_from, ps.stress_rtol, ps)                     # unloading to the bed's stress
+    r = list(rows) + [[2.0] + _state_row(s, h_ref)]
+    for i in np.argsort(levels):
+        if levels[i] > float(cell_stress(s)[1, 1]) * (1 + ps.stress_rtol):
+            uniaxial_to(s, float(levels[i]), ps.stress_rtol, ps)         # reloading along the bed's path
+            r.append([3.0] + _state_row(s, h_ref))
+        hist[i] = np.asarray(r)
+        if "reloading" in branches:
+            out["reloading"][i] = _branch_entry(s, increment_pa, ps, fl, sigma_max)    # increments act on clones
+        if "unloading" in branches:
+            out["unloading"][i] = _branch_entry(s, -increment_pa, ps, fl, sigma_max)
 
 
 def make_stress_path_tasks(seeds: Sequence[int], **common) -> list[dict]:

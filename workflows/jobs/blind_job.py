@@ -3,8 +3,9 @@
 The chain (every measurement lives in ``upscaling``; this module composes the stages and writes the results):
 
 1. ``rve``: the stress-path RVE protocol (``upscaling.stress_path``) on periodic cells of the column's sediment,
-   seeds ``rve_seeds``: K0 loading to sigma'_v,max = base + preload, unloading to the base stress, drained
-   uniaxial-strain increments at ``stress_levels`` levels between the base stress and base + load ->
+   seeds ``rve_seeds``: K0 loading to sigma'_v,max = base + preload, unloading to the base stress, reloading
+   through ``stress_levels`` levels between the base stress and base + load (the path of a bed point under the
+   surface load), drained uniaxial-strain increments at each ->
    ``/upscaling/tables`` (E_oed, K0, b, phi, M, k with their spreads).
 2. ``boundary``: the compliance of the platen layers (``upscaling.boundary_layers``) on laterally periodic
    columns of seeds ``boundary_seeds``, other packings than the validation columns.
@@ -166,7 +167,8 @@ def stage_upscaling(ctx) -> dict:
                 stress_levels_pa=levels.tolist(), increment_pa=inc, preconsolidation_pa=st["peak"],
                 isotropic_pa=float(b["rve_isotropic_ratio"]) * st["base"],
                 fluid={"bulk_modulus": fl["bulk_modulus"], "viscosity": fl["viscosity"],
-                       "residual_aperture": fl["residual_aperture"]}, branches=("reloading", "unloading"))
+                       "residual_aperture": fl["residual_aperture"]}, branches=("reloading", "unloading"),
+                reload_from_pa=st["base"])
            for sd in b["rve_seeds"]]
     col = dict(column_spec(s), grains=int(b["boundary_grains"]))
     bnd = [dict(kind="boundary", column=col, seed=int(sd), base_pa=st["base"], peak_pa=st["peak"],
