@@ -175,3 +175,29 @@ def test_rve_job_stress_path_protocol(tmp_path):
 
     st = StressTable.from_results(path)            # the job's layout is the continuum's table format
     assert st.n_levels == 1 and st.virgin is not None
+
+
+def test_reload_path_reaches_each_level_and_softens_towards_the_preconsolidation():
+    """``reload_from_pa``: the states of one reloading path (unloaded from sigma'_max = 2.5e5 Pa to 1e5, then
+    reloaded to 2e5).  Each level is reached within the servo tolerance (0.5 %), the path's history records the
+    unloading and every reload stop, and the reload tangent near sigma'_max is softer than the state unloaded
+    straight to the same stress: after a stress reversal a granular packing is stiffest and softens as the
+    stress moves away from the reversal point (Masing's rule; Hardin & Drnevich 1972).  The effect at 2e5 Pa is
+    ~25 % on 200 grains, against a seed spread of ~5 % of E_oed: a 5 % margin cannot be crossed by noise."""
+    from upscaling.stress_path import stress_path_sample
+    from workflows.jobs.upscaling_job import column_sediment
+
+    prep = dataclasses.asdict(column_sediment())
+    kw = dict(stress_levels_pa=[1e5, 2e5], increment_pa=2.5e4, preconsolidation_pa=2.5e5, isotropic_pa=1e3,
+              branches=("reloading",), settings={"relax_tol": 1e-4})
+    straight = stress_path_sample(prep, 200, 0, **kw)
+    reload = stress_path_sample(prep, 200, 0, reload_from_pa=1e5, **kw)
+    for r in (straight, reload):
+        sv = np.array(r["reloading"]["effective_stress_pa"])
+        assert np.allclose(sv, [1e5, 2e5], rtol=5e-3)
+    # history columns: phase 2 = unloading, 3 = a reload stop; the 2e5 state has both
+    assert reload["history"][1][-2][0] == 2.0 and reload["history"][1][-1][0] == 3.0
+    E_s = straight["reloading"]["constrained_modulus_pa"]
+    E_r = reload["reloading"]["constrained_modulus_pa"]
+    assert E_r[0] == pytest.approx(E_s[0], rel=1e-12)            # the same state at the bed's own stress
+    assert E_r[1] < 0.95 * E_s[1]
