@@ -3,9 +3,10 @@
 The chain (every measurement lives in ``upscaling``; this module composes the stages and writes the results):
 
 1. ``rve``: the stress-path RVE protocol (``upscaling.stress_path``) on periodic cells of the column's sediment,
-   seeds ``rve_seeds``: K0 loading to sigma'_v,max = base + preload, unloading to the base stress, reloading
-   through ``stress_levels`` levels between the base stress and base + load (the path of a bed point under the
-   surface load), drained uniaxial-strain increments at each ->
+   seeds ``rve_seeds``: K0 loading to sigma'_v,max = base + preload, unloading to each of ``stress_levels`` levels
+   between the base stress and base + load (``rve_path = "unload"``: a bed point at that stress and OCR), or to
+   the base stress and reloading through the levels (``"reload"``: the path of a point under the surface load),
+   drained uniaxial-strain increments at each ->
    ``/upscaling/tables`` (E_oed, K0, b, phi, M, k with their spreads).
 2. ``boundary``: the compliance of the platen layers (``upscaling.boundary_layers``) on laterally periodic
    columns of seeds ``boundary_seeds``, other packings than the validation columns.
@@ -50,6 +51,10 @@ BLIND = Section("blind", [
     Key("stress_levels", "int", 3, "RVE stress levels from the base stress to base + load", lo=1, hi=20),
     Key("increment_ratio", "float", 0.5, "RVE drained increment, in units of load_pa / (stress_levels - 1) "
         "(or of load_pa with one level)", lo=0.0, lo_open=True, hi=2.0),
+    Key("rve_path", "str", "unload", "the RVE states at the stress levels: 'unload' (each unloaded from "
+        "sigma'_v,max straight to its level: a bed point at that stress and OCR) or 'reload' (unloaded to the base "
+        "stress, then reloaded level by level: the path of a point under the surface load)",
+        choices=("unload", "reload")),
     Key("rve_isotropic_ratio", "float", 0.01, "the RVE's isotropic jamming stress over the base stress; the "
         "rest of the compaction to the base stress is uniaxial (K0). The columns are compacted in uniaxial strain "
         "from a loose deposit, so the RVE is jammed at the smallest stress its strain control needs (1 %) and "
@@ -168,7 +173,7 @@ def stage_upscaling(ctx) -> dict:
                 isotropic_pa=float(b["rve_isotropic_ratio"]) * st["base"],
                 fluid={"bulk_modulus": fl["bulk_modulus"], "viscosity": fl["viscosity"],
                        "residual_aperture": fl["residual_aperture"]}, branches=("reloading", "unloading"),
-                reload_from_pa=st["base"])
+                reload_from_pa=st["base"] if b["rve_path"] == "reload" else 0.0)
            for sd in b["rve_seeds"]]
     col = dict(column_spec(s), grains=int(b["boundary_grains"]))
     bnd = [dict(kind="boundary", column=col, seed=int(sd), base_pa=st["base"], peak_pa=st["peak"],
