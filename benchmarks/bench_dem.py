@@ -98,7 +98,7 @@ def compare_layers(a, layers):
     out = {}
     for layer in layers:
         cmd = [sys.executable, os.path.abspath(__file__), "--sizes", a.sizes, "--steps", str(a.steps),
-               "--repeats", str(a.repeats), "--threads", "2", "--no-compile", "--omp-wait", a.omp_wait]
+               "--repeats", str(a.repeats), "--threads", "2", "--no-compile", "--omp-wait", a.omp_wait, "--auto"]
         env = dict(os.environ, NUMBA_THREADING_LAYER=layer)
         r = subprocess.run(cmd, capture_output=True, text=True, env=env)
         if r.returncode != 0:
@@ -110,15 +110,18 @@ def compare_layers(a, layers):
                       "sizes": {n: {"serial_ms": o["serial"]["ms_per_step_wall"],
                                     "parallel2_ms": o["parallel2"]["ms_per_step_wall"],
                                     "speedup_2_threads": o["speedup_2_threads"],
+                                    "speedup_auto": o["speedup_auto"],
                                     "loadavg_1min": o["loadavg_1min"]} for n, o in f["sizes"].items()}}
-    print(f"{'layer':>10} {'in use':>10} {'grains':>8} {'serial ms':>10} {'2-thr ms':>9} {'speed-up':>9}  load (1 min)")
+    print(f"{'layer':>10} {'in use':>10} {'grains':>8} {'serial ms':>10} {'2-thr ms':>9} {'speed-up':>9} "
+          f"{'auto':>6}  load (1 min)")
     for layer, o in out.items():
         if not o["available"]:
             print(f"{layer:>10} {'unavailable':>10}  {' '.join(o['error'])}")
             continue
         for n, x in o["sizes"].items():
             print(f"{layer:>10} {o['layer_in_use']:>10} {n:>8} {x['serial_ms']:>10.3f} {x['parallel2_ms']:>9.3f} "
-                  f"{x['speedup_2_threads']:>9.2f}  {', '.join(f'{v:.2f}' for v in x['loadavg_1min'])}")
+                  f"{x['speedup_2_threads']:>9.2f} {x['speedup_auto']:>6.2f}  "
+                  f"{', '.join(f'{v:.2f}' for v in x['loadavg_1min'])}")
     print(json.dumps({"layers": out, "cpu_count_numba": numba.config.NUMBA_NUM_THREADS}))
 
 
@@ -133,6 +136,8 @@ def main(argv=None):
     ap.add_argument("--omp-wait", default="default", choices=("default", "passive", "active"),
                     help="OpenMP waiting of idle threads: the library default (a short bounded spin, see "
                          "grainscale.threads), passive (sleep at once) or active (spin without bound)")
+    ap.add_argument("--auto", action="store_true", help="also time Simulation(parallel='auto'), the measured "
+                                                        "serial/parallel choice")
     ap.add_argument("--layers", default="", help="compare numba threading layers (comma-separated, or 'all'): "
                                                  "2-thread speed-up per layer, one subprocess each")
     a = ap.parse_args(argv)
@@ -155,6 +160,9 @@ def main(argv=None):
             numba.set_num_threads(t)                 # the parallel simulation takes one grain block per thread
             sims[f"parallel{t}"] = (make_sim(n, parallel=True), t)
         numba.set_num_threads(maxthr)
+        if a.auto:
+            # the measured choice (grainscale.threads): serial unless parallel is >= 5 % faster at this size
+            sims["auto"] = (make_sim(n, parallel="auto"), maxthr)
         N = sims["serial"][0].grains.n
         bpg = sims["serial"][0].nbytes() / N
         bpg_par = max(s.nbytes() for k, (s, _) in sims.items() if k != "serial") / N if len(sims) > 1 \
@@ -178,6 +186,8 @@ def main(argv=None):
                                                / out["serial"]["contact_steps_per_cpu_s"])
         else:
             out["speedup_2_threads"] = out["cpu_efficiency_2_threads"] = float("nan")
+        if "auto" in out:
+            out["speedup_auto"] = out["serial"]["ms_per_step_wall"] / out["auto"]["ms_per_step_wall"]
         out["loadavg_1min"] = loads + [os.getloadavg()[0]]
         out["bytes_per_grain_serial"] = bpg
         out["bytes_per_grain_parallel"] = bpg_par
