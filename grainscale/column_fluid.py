@@ -217,25 +217,9 @@ class ColumnFluid(FluidEffect):
 def darcy_permeability(fl) -> float:
     """Steady Darcy permeability (m^2) of the column network along y: p = 1 Pa on the pores at the bottom
     platen, 0 at the top, ``k = Q mu L_eff / (dp W)`` with L_eff the distance between the area-weighted
-    centroid layers of the two sets of boundary pores (as ``workflows.jobs.fluid_setup.network_permeability``)."""
-    import scipy.sparse as sp
-    import scipy.sparse.linalg as spla
+    centroid layers of the two sets of boundary pores (``grainscale.network_darcy``)."""
+    from .network_darcy import wall_to_wall_flow
 
-    net, geo = fl.net, fl.geo
-    a = np.zeros(net.n_pores, bool)
-    b = np.zeros(net.n_pores, bool)
-    a[net.wall_pores(2)] = True
-    b[net.wall_pores(3)] = True
-    b &= ~a
-    i, j = net.th_tri[:, 0], net.th_tri[:, 1]
-    C = geo.cond
-    n = net.n_pores
-    L = sp.coo_matrix((np.r_[-C, -C, C, C], (np.r_[i, j, i, j], np.r_[j, i, i, j])), shape=(n, n)).tocsr()
-    fixed = a | b
-    p = np.where(a, 1.0, 0.0)
-    free = ~fixed
-    p[free] = spla.spsolve(L[free][:, free].tocsc(), -L[free][:, fixed] @ p[fixed])
-    Q = float((L @ p)[a].sum())
-    c = geo.centroids()[:, 1]
-    L_eff = float(np.average(c[b], weights=geo.area[b]) - np.average(c[a], weights=geo.area[a]))
+    Q, y_in, y_out = wall_to_wall_flow(fl.net, fl.geo, 2, 3, 1)
+    L_eff = y_out - y_in
     return Q * fl.mu * L_eff / fl.platens.width

@@ -164,32 +164,10 @@ def network_permeability(fl, axis=0):
     """Steady Darcy permeability (m^2) of the current network along ``axis``: p = 1 on the pores at the low
     wall, 0 at the high wall, others sealed; ``k = Q mu L_eff / (dp W)`` with L_eff the distance between the
     centroid layers of the two sets of boundary pores.  Also returns (L_eff, x_in)."""
-    import scipy.sparse as sp
-    import scipy.sparse.linalg as spla
+    from grainscale.network_darcy import wall_to_wall_flow
 
-    net, geo = fl.net, fl.geo
     lo, hi = (0, 1) if axis == 0 else (2, 3)
-    a = np.zeros(net.n_pores, bool)
-    b = np.zeros(net.n_pores, bool)
-    a[net.wall_pores(lo)] = True
-    b[net.wall_pores(hi)] = True
-    b &= ~a
-    i, j = net.th_tri[:, 0], net.th_tri[:, 1]
-    C = geo.cond
-    n = net.n_pores
-    Lap = sp.coo_matrix((np.r_[-C, -C, C, C], (np.r_[i, j, i, j], np.r_[j, i, i, j])), shape=(n, n)).tocsr()
-    fixed = a | b
-    pf = np.where(a, 1.0, 0.0)
-    free = ~fixed
-    A = Lap[free][:, free]
-    rhs = -Lap[free][:, fixed] @ pf[fixed]
-    p = pf.copy()
-    p[free] = spla.spsolve(A.tocsc(), rhs)
-    q = Lap @ p
-    Q = float(q[a].sum())
-    c = geo.centroids()
-    x_in = float(np.average(c[a, axis], weights=geo.area[a]))
-    x_out = float(np.average(c[b, axis], weights=geo.area[b]))
+    Q, x_in, x_out = wall_to_wall_flow(fl.net, fl.geo, lo, hi, axis)
     wp = fl.sim.boundary.pos
     Wd = (wp[3] - wp[2]) if axis == 0 else (wp[1] - wp[0])
     L_eff = x_out - x_in
