@@ -74,7 +74,7 @@ def test_blind_comparisons_of_two_columns_straddling_the_prediction():
     band = np.vstack([0.98 * s[:-1], 1.04 * s[:-1]])
     pc = np.full((2, 3), 0.5)
     pg = np.stack([pc + 0.02, pc.copy()])
-    out = comparisons(tc, sc, s[:-1], band, pg, pc, tc, 1.0, 1.0, 0.05, 0.02, 0.05)
+    out = comparisons(tc, sc, s[:-1], band, pg, pc, 1.0, 1.0, 1.0, 1.0, 0.05, 0.02, 0.05)   # c = H = 1: Tv = t
     sel = tc >= 0.05
     assert out["settlement_mean"] == pytest.approx(0.01 * s[:-1][sel].max())
     assert out["settlement_worst"] == pytest.approx(0.03 * s[:-1][sel].max())

@@ -32,25 +32,27 @@ def common_records(cols: list) -> tuple[np.ndarray, np.ndarray]:
     return t, s
 
 
-def comparisons(t, s_cols, s_cont, band, p_cols, p_cont, tv, load, s_final, tv_min, tol_mean, tol_worst) -> dict:
-    """The four blind checks and the band fraction (module docstring of ``blind_job``)."""
-    sel = tv >= tv_min
+def comparisons(t, s_cols, s_cont, band, p_cols, p_cont, c, H, load, s_final, tv_min, tol_mean, tol_worst) -> dict:
+    """The four blind checks (``workflows.crosscheck``'s settlement and pressure errors, for the columns' mean and
+    for each column) and the band fraction (module docstring of ``blind_job``).  ``s_cont`` and ``band`` are the
+    prediction at the record times ``t``; c (m^2/s) and H (m) give the predicted Tv = c t / H^2."""
+    from workflows.crosscheck import pressure_error, settlement_error
+
+    sel = c * t / H ** 2 >= tv_min
     if not sel.any():
         raise ValueError(f"[blind] t_end_tc: no record with Tv >= tv_min = {tv_min}; expected a longer run")
-    e_s = np.abs(s_cols - s_cont[None, :])[:, sel].max(axis=1) / s_final
-    e_sm = float(np.abs(s_cols.mean(axis=0) - s_cont)[sel].max() / s_final)
-    fin = np.isfinite(p_cols)
-    if not fin.any():
-        raise ValueError("[blind] no finite slab pressure in the grain columns")
-    diff = np.where(fin, np.nan_to_num(p_cols) - p_cont[None], 0.0)
-    e_p = np.abs(diff).reshape(len(p_cols), -1).max(axis=1) / load
-    pm = np.nanmean(np.where(fin, p_cols, np.nan), axis=0)
-    e_pm = float(np.nanmax(np.abs(pm - p_cont)) / load)
+
+    def e_s(s):
+        return settlement_error(t, s, t, s_cont, s_final, c, H, tv_min=tv_min).value
+
+    e_each = np.array([e_s(s) for s in s_cols])
+    p_each = np.array([pressure_error(p, p_cont, load).value for p in p_cols])
+    pm = np.nanmean(p_cols, axis=0)           # a slab without a pore in every column stays NaN: left out
     inside = (s_cols[:, sel] >= band[0][sel] - 1e-12) & (s_cols[:, sel] <= band[1][sel] + 1e-12)
-    return dict(settlement_mean=e_sm, pressure_mean=e_pm, settlement_each=e_s, pressure_each=e_p,
-                settlement_worst=float(e_s.max()), pressure_worst=float(e_p.max()),
-                band_fraction=float(inside.mean()), n_selected=int(sel.sum()), tol_mean=tol_mean,
-                tol_worst=tol_worst)
+    return dict(settlement_mean=e_s(s_cols.mean(axis=0)), pressure_mean=pressure_error(pm, p_cont, load).value,
+                settlement_each=e_each, pressure_each=p_each, settlement_worst=float(e_each.max()),
+                pressure_worst=float(p_each.max()), band_fraction=float(inside.mean()), n_selected=int(sel.sum()),
+                tol_mean=tol_mean, tol_worst=tol_worst)
 
 
 def write_results(ctx, tables, bl: dict, up: dict, sched: dict, pred: dict, cols: list, wall: dict) -> None:
@@ -74,8 +76,8 @@ def write_results(ctx, tables, bl: dict, up: dict, sched: dict, pred: dict, cols
     p_cols = np.array([np.asarray(c["pressure_profiles_pa"], float) for c in cols])
     p_cont = np.asarray(pred["pressure_pa"], float)
     tv = pred["c_m2_s"] * t / pred["height_m"] ** 2
-    cmp = comparisons(t, s_cols, s_cont, band, p_cols, p_cont, tv, q, pred["s_final_m"], b["tv_min"],
-                      b["tolerance_mean"], b["tolerance_worst"])
+    cmp = comparisons(t, s_cols, s_cont, band, p_cols, p_cont, pred["c_m2_s"], pred["height_m"], q,
+                      pred["s_final_m"], b["tv_min"], b["tolerance_mean"], b["tolerance_worst"])
     H = pred["height_m"]
     centres = 0.5 * (pred["slab_edges_m"][1:] + pred["slab_edges_m"][:-1])
     res.put(f"{G}/time_s", t, unit="s", doc="grain-column record times (the first column's)")
