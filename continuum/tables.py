@@ -48,6 +48,9 @@ from continuum.errors import MaterialError
 
 log = logging.getLogger(__name__)
 
+#: relative distance beyond a table's end stress held without a warning (twice the RVE servo's stress_rtol, 5e-3)
+EDGE_RTOL = 1e-2
+
 __all__ = ["StressTable", "write_tables", "QUANTITIES", "TABLE_GROUP"]
 
 TABLE_GROUP = "/upscaling/tables"
@@ -239,8 +242,11 @@ class StressTable:
             self._phi = np.zeros(1)
 
     def _warn(self, sigma):
+        """Warn once per side when a stress lies beyond the table by more than ``EDGE_RTOL`` (a table's end levels
+        are measured states, within the protocol's servo tolerance of their targets: a stress that close is
+        held at the end value without a warning)."""
         s = self.effective_stress_pa
-        for side, mask in (("below", sigma < s[0] * (1 - 1e-12)), ("above", sigma > s[-1] * (1 + 1e-12))):
+        for side, mask in (("below", sigma < s[0] * (1 - EDGE_RTOL)), ("above", sigma > s[-1] * (1 + EDGE_RTOL))):
             if side not in self._warned and np.any(mask):
                 self._warned.add(side)
                 v = float(np.min(sigma) if side == "below" else np.max(sigma))

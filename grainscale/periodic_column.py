@@ -181,13 +181,20 @@ def measure_parameters(sim, load_pa: float, fluid: dict) -> dict:
 
 
 def consolidation_column(sim, load_pa: float, fluid: dict, t_end: float, profile_times=(), slabs: int = 5,
-                         records: int = 200, top: str = "drained", tick=None) -> dict:
+                         records: int = 200, top: str = "drained", tick=None, dt_fraction: float | None = None) -> dict:
     """Consolidation of the dry column ``sim`` (at rest under its base load; it is changed: pass a
     ``copy_column``): the fluid attached (``attach_fluid(**fluid)``, ``top`` drained or sealed), the dead load
     raised by ``load_pa`` at t = 0 and held to ``t_end`` (s).  Returns the settlement of the top platen every
     ``t_end / records``, the area-weighted slab pressures (``ColumnFluid.slab_pressures``, ``slabs`` equal
     slabs of the initial height) at the steps nearest ``profile_times`` (s), the top platen's fluid share
-    of the load at the same times, fluid volumes and the run's step, steps and wall time."""
+    of the load at the same times, fluid volumes and the run's step, steps and wall time.
+
+    ``dt_fraction``: the DEM step of the consolidation as this fraction of the contact critical step
+    ``Simulation.dt_crit`` (still capped by the coupling's ``stable_dt``); None keeps the preparation's step.  The
+    consolidation is quasi-static (the load held, the motion set by the drainage), so the step needs stability,
+    not the resolution of the packing's dynamics: on a 1000-grain column to Tv = 0.35, 0.3 and 0.5 of dt_crit
+    move the settlement by 1.9e-4 and 3.7e-4 of s_final and the slab pressures by 2.2e-4 and 5.4e-4 of the load
+    against the preparation's 0.15, in 0.41x and 0.24x the wall time (``benchmarks/bench_column_step.py``)."""
     import time as _time
 
     if not (load_pa > 0):
@@ -195,6 +202,11 @@ def consolidation_column(sim, load_pa: float, fluid: dict, t_end: float, profile
     if not (t_end > 0):
         raise ValueError(f"[column] t_end = {t_end} s; expected > 0 s")
     pl = sim.effects[0]
+    if dt_fraction is not None:
+        if not (0.0 < dt_fraction <= 1.0):
+            raise ValueError(f"[column] dt_fraction = {dt_fraction}; expected 0 < dt_fraction <= 1 (of the "
+                             f"critical step sqrt(m_min / k_max))")
+        sim.dt = float(dt_fraction) * sim.dt_crit
     fl = attach_fluid(sim, top=top, **fluid)
     H0, y0 = pl.height, float(pl.y[1])
     edges = np.linspace(0.0, H0, int(slabs) + 1)

@@ -12,9 +12,18 @@ Consolidation coefficient of the prediction (schedule only, at the initial stres
 
     c = (k / mu) / (b / E_oed + 1 / M),      Tc = H^2 / c,      s_final = sum_layers int d sigma' / E_oed.
 
-Band: the same column with the tables moved by ``-n`` and ``+n`` seed standard deviations
-(``continuum.tables.StressTable.shifted``; E_oed, M and k multiplicatively, b and phi additively) and the boundary
-ratios by ``-n`` / ``+n`` of theirs: the spread of one sample of the RVE's size carried through the continuum.
+Band: the 95 % prediction interval of *one* column (each validation column is one sample of the sediment, as
+each RVE cell is).  The two independent sources are carried through the continuum separately and added in
+quadrature,
+
+    s_band = s_mid -/+ sqrt((s(table -/+ n_t sd) - s_mid)^2 + (s(ratios -/+ n_b sd) - s_mid)^2),
+
+the tables moved by ``n_t`` seed standard deviations (``continuum.tables.StressTable.shifted``; E_oed, M and k
+multiplicatively, b and phi additively) with the platen ratios held, then the ratios by ``n_b`` of theirs with
+the tables held (in compliance, ``1/r -/+ n sd / r^2``: the settlement is linear in it).  ``n`` of a source with ``m`` seeds is the Student-t prediction factor for one new sample,
+``t_{0.975, m-1} sqrt(1 + 1/m)`` (3.04 for 5 seeds, 4.97 for 3; 0 for one seed: no spread known), and the
+tables' spread is scaled by ``sqrt(N_rve / N_interior)``, sampling noise going as ``1 / sqrt(N)`` with the grains
+``N_interior`` of the column's interior (the RVE measures the spread of cells of ``N_rve`` grains).
 ``boundary_share``: the part of the final settlement that the platen layers add over an interior-only column (a
 real seabed has no platen).
 """
@@ -28,7 +37,8 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-__all__ = ["scaled_table", "column_layers", "consolidation_coefficient", "schedule", "column_prediction"]
+__all__ = ["scaled_table", "column_layers", "consolidation_coefficient", "schedule", "column_prediction",
+           "prediction_factor"]
 
 
 def scaled_table(table, ratio: float):
@@ -75,49 +85,99 @@ def schedule(table, height_m: float, base_pa: float, peak_pa: float, viscosity_p
 
 def column_prediction(table, boundary: dict, height_m: float, load_pa: float, base_pa: float, peak_pa: float,
                       times, profile_times, slabs: int, cont: dict, viscosity_pa_s: float,
-                      band_std: float = 2.0) -> dict:
+                      rve_seeds: int = 1, rve_grains: int = 0, column_grains: int = 0, runner=None) -> dict:
     """The continuum prediction of a laterally periodic column of ``height_m`` under a step load ``load_pa`` on
     ``base_pa`` (preconsolidated to ``peak_pa``): settlement at ``times`` (s), slab-mean excess pressures of
     ``slabs`` equal slabs at ``profile_times`` (s, among ``times``) and the band.
 
     ``boundary``: ``upscaling.boundary_layers.summarize_boundary_layers``; ``cont``: ``ny``, ``rtol``,
-    ``growth``."""
-    from continuum.nonlinear_column import consolidate_column
-
+    ``growth``; ``rve_seeds``, ``rve_grains``, ``column_grains``: the band's factors (module docstring; a grain
+    count of 0 leaves the tables' spread unscaled); ``runner(fn, tasks)``: how the five continuum runs (the
+    prediction and the band's four) are mapped (default serial; e.g. ``workflows.ensemble.run_ensemble``)."""
     H = float(height_m)
     times = np.unique(np.concatenate([[0.0], np.asarray(times, float), np.asarray(profile_times, float)]))
     prof = np.asarray(profile_times, float)
     c = consolidation_coefficient(table, base_pa, peak_pa, viscosity_pa_s)
     edges = np.linspace(0.0, H, int(slabs) + 1)
 
-    def one(tab, rb, rt):
-        lay = column_layers(tab, H, boundary["thickness_m"], rb, rt)
-        res = consolidate_column(lay, H, load_pa, times, ny=int(cont["ny"]), self_weight=False,
-                                 surcharge_pa=base_pa, preconsolidation_pa=peak_pa, viscosity_pa_s=viscosity_pa_s,
-                                 growth=float(cont["growth"]), rtol=float(cont["rtol"]))
-        return res
-
     def std(key):
         v = boundary.get(key + "_std", math.nan)
         return 0.0 if not math.isfinite(v) else float(v)
 
     rb, rt = boundary["r_bottom"], boundary["r_top"]
-    mid = one(table, rb, rt)
-    soft = one(table.shifted(-band_std), max(1e-3, rb - band_std * std("r_bottom")),
-               max(1e-3, rt - band_std * std("r_top")))
-    stiff = one(table.shifted(band_std), rb + band_std * std("r_bottom"), rt + band_std * std("r_top"))
-    it = np.asarray(mid.times)
-    at_prof = np.searchsorted(it, prof)
-    band = np.vstack([np.minimum(soft.settlement, stiff.settlement), np.maximum(soft.settlement, stiff.settlement)])
+    t_lay = float(boundary["thickness_m"])
+    n_t = prediction_factor(rve_seeds)
+    if rve_grains > 0 and column_grains > 0:
+        n_t *= math.sqrt(float(rve_grains) / (float(column_grains) * (H - 2.0 * t_lay) / H))
+    n_b = prediction_factor(int(np.size(boundary.get("seeds", [])) or 1))
+    cases = [(table, rb, rt), (table.shifted(-n_t), rb, rt), (table.shifted(n_t), rb, rt),
+             (table, _ratio_shift(rb, std("r_bottom"), -n_b), _ratio_shift(rt, std("r_top"), -n_b)),
+             (table, _ratio_shift(rb, std("r_bottom"), n_b), _ratio_shift(rt, std("r_top"), n_b))]
+    kw = dict(ny=int(cont["ny"]), self_weight=False, surcharge_pa=base_pa, preconsolidation_pa=peak_pa,
+              viscosity_pa_s=viscosity_pa_s, growth=float(cont["growth"]), rtol=float(cont["rtol"]))
+    tasks = [dict(layers=column_layers(tab, H, t_lay, b, t), height_m=H, load_pa=load_pa, times=times,
+                  edges=edges, profile_times=prof, options=kw) for tab, b, t in cases]
+    mid, *shifted = (runner or _serial)(prediction_run, tasks)
+    runs = {"table": shifted[0:2], "ratios": shifted[2:4]}
+
+    def quadrature(key):
+        """(2, ...) lower and upper band of ``key``: the sources added in quadrature."""
+        m = mid[key]
+        lo2 = np.zeros_like(m)
+        hi2 = np.zeros_like(m)
+        for a, b in runs.values():
+            d = np.stack([a[key] - m, b[key] - m])
+            lo2 += np.minimum(d.min(axis=0), 0.0) ** 2
+            hi2 += np.maximum(d.max(axis=0), 0.0) ** 2
+        return np.stack([m - np.sqrt(lo2), m + np.sqrt(hi2)])
+
+    band = quadrature("settlement_m")
+    p_band = quadrature("pressure_pa")
     s_final = _final_settlement(table, boundary, H, load_pa, base_pa, peak_pa)
     s_int = _final_settlement(table, dict(boundary, r_bottom=1.0, r_top=1.0), H, load_pa, base_pa, peak_pa)
-    return dict(time_s=it, settlement_m=np.asarray(mid.settlement), band_m=band, profile_time_s=prof,
-                slab_edges_m=edges, pressure_pa=mid.slab_mean_pressure(edges)[at_prof],
-                pressure_band_pa=np.stack([soft.slab_mean_pressure(edges)[at_prof],
-                                           stiff.slab_mean_pressure(edges)[at_prof]]),
+    return dict(time_s=mid["time_s"], settlement_m=mid["settlement_m"], band_m=band, profile_time_s=prof,
+                slab_edges_m=edges, pressure_pa=mid["pressure_pa"], pressure_band_pa=p_band,
                 c_m2_s=c, Tc_s=H * H / c, height_m=H, s_final_m=s_final, s_interior_m=s_int,
                 boundary_share=(s_final - s_int) / s_final,
-                iterations=np.asarray(mid.iterations, float), band_std=float(band_std))
+                iterations=mid["iterations"], band_factor_tables=float(n_t),
+                band_factor_ratios=float(n_b))
+
+
+def _serial(fn, tasks):
+    return [fn(**t) for t in tasks]
+
+
+def _ratio_shift(r: float, sd: float, n: float) -> float:
+    """A platen ratio moved by ``n`` spreads in compliance (``1/r -/+ n sd / r^2``, the delta method): the
+    settlement is linear in the layer's compliance, and the soft side stays positive (the stiff side is capped at
+    1e3, a rigid layer)."""
+    c = 1.0 / r - n * sd / (r * r)
+    return 1e3 if c <= 1e-3 else 1.0 / c
+
+
+def prediction_run(layers, height_m, load_pa, times, edges, profile_times, options) -> dict:
+    """One continuum column (``continuum.consolidate_column``) reduced to what the comparison reads: settlement
+    at ``times``, slab-mean pressures of the slabs between ``edges`` at ``profile_times`` (among ``times``), the
+    Picard iterations per step.  Top-level: picklable for a process pool."""
+    from continuum.nonlinear_column import consolidate_column
+
+    res = consolidate_column(layers, height_m, load_pa, times, **options)
+    it = np.asarray(res.times, float)
+    at_prof = np.searchsorted(it, np.asarray(profile_times, float))
+    return dict(time_s=it, settlement_m=np.asarray(res.settlement, float),
+                pressure_pa=np.asarray(res.slab_mean_pressure(edges), float)[at_prof],
+                iterations=np.asarray(res.iterations, float))
+
+
+def prediction_factor(seeds: int, level: float = 0.95) -> float:
+    """Student-t factor of a two-sided ``level`` prediction interval for one new sample from ``seeds`` samples
+    (mean -/+ factor x sample sd): ``t_{(1+level)/2, seeds-1} sqrt(1 + 1/seeds)``; 0 for one seed."""
+    from scipy.stats import t as student_t
+
+    m = int(seeds)
+    if m < 2:
+        return 0.0
+    return float(student_t.ppf(0.5 * (1.0 + level), m - 1) * math.sqrt(1.0 + 1.0 / m))
 
 
 def _final_settlement(table, boundary, H, load_pa, base_pa, peak_pa) -> float:

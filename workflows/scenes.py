@@ -88,12 +88,13 @@ def _extended(raw: dict, origin: str, depth: int) -> dict:
 
 def _load_one(scene: str | Path) -> tuple[dict, str]:
     path = Path(scene)
-    if path.suffix == ".toml" or path.exists():
+    names = builtin_scenes()
+    # a built-in name wins over a folder of that name in the working directory (e.g. a run folder ``blind/``)
+    if path.suffix == ".toml" or path.is_file() or (path.exists() and str(scene) not in names):
         if not path.exists():
             raise SceneError("scene", str(scene), "an existing .toml file or a built-in scene name",
                              message=f"scene file {scene!s} does not exist")
         return _read_toml(path), str(path.resolve())
-    names = builtin_scenes()
     if str(scene) not in names:
         raise SceneError("scene", str(scene), "a .toml path or one of the built-in scenes: " + ", ".join(names),
                          message=f"no scene file or built-in scene called {scene!r}; built-in scenes: "

@@ -80,3 +80,21 @@ def test_blind_comparisons_of_two_columns_straddling_the_prediction():
     assert out["settlement_worst"] == pytest.approx(0.03 * s[:-1][sel].max())
     assert out["pressure_mean"] == pytest.approx(0.01) and out["pressure_worst"] == pytest.approx(0.02)
     assert out["band_fraction"] == 1.0
+
+
+def test_band_factor_is_the_student_t_prediction_interval_of_one_sample():
+    # 95 % two-sided prediction interval for one new sample from m samples: t_{0.975, m-1} sqrt(1 + 1/m)
+    # (t_{0.975, 4} = 2.7764, t_{0.975, 2} = 4.3027: Student-t tables); no spread is known from one seed
+    from upscaling.handover import prediction_factor
+    assert prediction_factor(5) == pytest.approx(2.7764 * np.sqrt(1.2), rel=1e-4)
+    assert prediction_factor(3) == pytest.approx(4.3027 * np.sqrt(4 / 3), rel=1e-4)
+    assert prediction_factor(1) == 0.0
+
+
+def test_platen_ratio_band_moves_the_compliance_linearly_and_stays_positive():
+    # 1/r -/+ n sd / r^2 (the delta method for 1/r): for r = 0.8, sd = 0.1, n = 3 the compliance 1.25 moves by
+    # 0.46875; a spread larger than the ratio keeps the soft side positive and caps the stiff side (rigid layer)
+    from upscaling.handover import _ratio_shift
+    assert 1.0 / _ratio_shift(0.8, 0.1, -3.0) == pytest.approx(1.25 + 0.46875, rel=1e-12)
+    assert 1.0 / _ratio_shift(0.8, 0.1, 3.0) == pytest.approx(1.25 - 0.46875, rel=1e-12)
+    assert 0.0 < _ratio_shift(0.5, 1.0, -5.0) < 0.5 and _ratio_shift(0.5, 1.0, 5.0) == 1e3

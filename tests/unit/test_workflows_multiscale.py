@@ -287,3 +287,10 @@ def test_blind_scene_refuses_shared_seeds():
     # a blind prediction uses no packing of the columns it is compared with: shared seeds are an input error
     with pytest.raises(ValueError, match=r"\[blind\] column_seeds and rve_seeds share \[100\]"):
         api.check_scene("blind", {"blind": {"rve_seeds": [0, 100]}})
+
+
+def test_blind_scene_column_step_fraction_is_range_checked():
+    # the columns' consolidation step is a fraction of the contact critical step: above 1 velocity Verlet on the
+    # stiffest contact is no longer stable (omega dt > 2), so the scene refuses it, naming the key and the range
+    with pytest.raises(Exception, match=r"column_dt_fraction.*1\.5"):
+        api.check_scene("blind", {"blind": {"column_dt_fraction": 1.5}})

@@ -25,3 +25,15 @@ def test_user_scene_overrides_key_by_key_and_cycles_are_refused(tmp_path):
     (tmp_path / "b.toml").write_text('[run]\nextends = "a.toml"\n')
     with pytest.raises(SceneError, match="extends"):
         load_scene(tmp_path / "a.toml")
+
+
+def test_builtin_name_wins_over_a_folder_of_that_name(tmp_path, monkeypatch):
+    # `grain2biot run` from a folder that holds an earlier run folder ``blind/`` must still mean the built-in
+    # default scene; a folder that is no scene name is a clear error naming it
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "blind").mkdir()
+    raw, origin = load_scene("blind")
+    assert origin == "builtin:blind"
+    (tmp_path / "notascene").mkdir()
+    with pytest.raises(SceneError, match="is a folder"):
+        load_scene("notascene")

@@ -12,8 +12,8 @@ The chain (every measurement lives in ``upscaling``; this module composes the st
    columns of seeds ``boundary_seeds``, other packings than the validation columns.
 3. ``continuum``: the stress-dependent continuum column (``continuum.consolidate_column``) of the layers
    ``upscaling.handover.column_layers`` builds from 1 and 2, under the step load, from the uniform base stress
-   (no gravity: the grain columns have none); its band carries the seed spread of E_oed and of the boundary ratios
-   (``-1`` / ``+1`` standard deviation of the mean).
+   (no gravity: the grain columns have none); its band is the 95 % prediction interval of one column, the seed
+   spreads of the tables and of the platen ratios carried through (``upscaling.handover``).
 4. ``columns``: grain-scale consolidation columns (``grainscale.periodic_column``) of seeds ``column_seeds``:
    laterally periodic, a dead load on the top platen, drained top, sealed base; settlement and slab pressures.
    Their times come from the prediction (Tc of the tables), never from the columns.
@@ -67,6 +67,10 @@ BLIND = Section("blind", [
     Key("boundary_layer_diameters", "float", 4.0, "thickness of the platen layers in mean grain diameters",
         lo=1.0, hi=50.0),
     Key("t_end_tc", "float", 1.0, "duration in units of the predicted H^2 / c", lo=0.0, lo_open=True),
+    Key("column_dt_fraction", "float", 0.5, "DEM step of the columns' consolidation, as a fraction of the "
+        "contact critical step (the preparation runs at 0.15; the consolidation is quasi-static: 0.5 moves the "
+        "settlement by 4e-4 of s_final, grainscale.periodic_column.consolidation_column)", lo=0.0, lo_open=True,
+        hi=1.0),
     Key("records", "int", 200, "settlement records of each grain column", lo=10, hi=100000),
     Key("profile_tv", "floats", [0.05, 0.1, 0.2, 0.5, 1.0], "times of the pressure profiles (predicted Tv)",
         lo=0.0, lo_open=True),
@@ -127,7 +131,7 @@ def stresses(s: dict) -> dict:
 
 
 def column_task(column: dict, seed: int, base_pa: float, peak_pa: float, load_pa: float, fluid: dict,
-                t_end: float, profile_times, slabs: int, records: int) -> dict:
+                t_end: float, profile_times, slabs: int, records: int, dt_fraction: float | None = None) -> dict:
     """One validation column: prepared as the platen-layer columns (compacted to the base stress, preloaded,
     unloaded), then consolidated under the step load."""
     from grainscale.periodic_column import column_packing, consolidation_column, overconsolidate
@@ -138,7 +142,7 @@ def column_task(column: dict, seed: int, base_pa: float, peak_pa: float, load_pa
     pl = sim.effects[0]
     H, W = float(pl.height), float(pl.width)
     out = consolidation_column(sim, load_pa, fluid, t_end, profile_times=profile_times, slabs=slabs,
-                               records=records)
+                               records=records, dt_fraction=dt_fraction)
     out.update(height_m=H, width_m=W, seed=int(seed), n_grains=int(sim.grains.n),
                column_wall_s=time.perf_counter() - t0)
     return out
@@ -146,8 +150,12 @@ def column_task(column: dict, seed: int, base_pa: float, peak_pa: float, load_pa
 
 # ------------------------------------------------------------------------------------------------ stages
 def _ensemble(ctx, tasks):
+    return _ensemble_of(ctx, _task, tasks, progress=ctx.progress)
+
+
+def _ensemble_of(ctx, fn, tasks, progress=None):
     from workflows.ensemble import run_ensemble
-    return run_ensemble(_task, tasks, scheduler=ctx.scheduler, progress=ctx.progress)
+    return run_ensemble(fn, tasks, scheduler=ctx.scheduler, progress=progress)
 
 
 def rve_levels(s: dict) -> tuple[np.ndarray, float]:
@@ -217,7 +225,8 @@ def stage_columns(ctx, sched: dict) -> list:
     tasks = [dict(kind="column", column=column_spec(s), seed=int(sd), base_pa=st["base"], peak_pa=st["peak"],
                   load_pa=st["load"], fluid=fluid_spec(s), t_end=float(sched["t_end_s"]),
                   profile_times=[float(t) for t in sched["profile_time_s"]], slabs=int(b["slabs"]),
-                  records=int(b["records"])) for sd in b["column_seeds"]]
+                  records=int(b["records"]), dt_fraction=float(b["column_dt_fraction"]))
+             for sd in b["column_seeds"]]
     return _as_dict(_ensemble(ctx, tasks))
 
 
@@ -234,7 +243,10 @@ def stage_prediction(ctx, table, bl: dict, cols: list, sched: dict) -> dict:
     # geometric output times (the settlement is smooth in log t; the comparison interpolates onto the records)
     t_out = np.geomspace(min(1e-4 * Tc, 0.5 * float(np.min(cols[0]["time_s"][1:]))), t_end, int(cfg["n_out"]))
     return column_prediction(table, bl, H, st["load"], st["base"], st["peak"], t_out, sched["profile_time_s"],
-                             int(b["slabs"]), cfg, viscosity_pa_s=s["fluid"]["viscosity_pa_s"])
+                             int(b["slabs"]), cfg, viscosity_pa_s=s["fluid"]["viscosity_pa_s"],
+                             rve_seeds=len(b["rve_seeds"]), rve_grains=int(b["rve_grains"]),
+                             column_grains=int(b["column_grains"]),
+                             runner=lambda fn, tasks: _ensemble_of(ctx, fn, tasks))
 
 
 def _check_seed_sets(b: dict) -> None:

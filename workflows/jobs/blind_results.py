@@ -6,7 +6,8 @@ Layout (``/multiscale/blind``): ``time_s`` (nt) the first column's record times 
 (nt), ``settlement_continuum_band_m`` (2, nt), ``profile_time_s`` (ntp), ``slab_depth_m`` (ns: depth of the slab
 centres below the top platen), ``pressure_grain_pa`` (ncol, ntp, ns), ``pressure_continuum_pa`` (ntp, ns),
 ``pressure_continuum_band_pa`` (2, ntp, ns); attributes ``load_pa``, ``column_grains``, ``rve_seeds``,
-``column_seeds``, ``boundary_seeds``, ``Tc_s``, ``s_final_m``, ``boundary_share``, ``tc_over_wave_transit``.
+``column_seeds``, ``boundary_seeds``, ``Tc_s``, ``s_final_m``, ``boundary_share``, ``tc_over_wave_transit``,
+``band_factor_tables``, ``band_factor_ratios`` (the band's seed-sd factors, ``upscaling.handover``).
 The upscaled tables are in ``/upscaling/tables`` (``upscaling.tables``) and the platen-layer tests in
 ``/upscaling/boundary_layers``.
 """
@@ -85,13 +86,16 @@ def write_results(ctx, tables, bl: dict, up: dict, sched: dict, pred: dict, cols
     res.put(f"{G}/settlement_grain_m", s_cols, unit="m", doc="top-platen settlement of each column (ncol, nt)")
     res.put(f"{G}/settlement_continuum_m", s_cont, unit="m", doc="the continuum prediction")
     res.put(f"{G}/settlement_continuum_band_m", band, unit="m",
-            doc=f"the prediction with the tables and platen ratios at -/+{pred['band_std']:g} seed std (2, nt)")
+            doc="95 % prediction interval of one column (2, nt): the tables at -/+ "
+                f"{pred['band_factor_tables']:.3g} seed sd and the platen ratios at -/+ "
+                f"{pred['band_factor_ratios']:.3g} of theirs, added in quadrature (upscaling.handover)")
     res.put(f"{G}/profile_time_s", np.asarray(pred["profile_time_s"], float), unit="s")
     res.put(f"{G}/slab_depth_m", H - centres, unit="m", doc="slab centres below the top platen")
     res.put(f"{G}/pressure_grain_pa", p_cols, unit="Pa", nan_means="a slab without a pore at that time",
             doc="slab-mean excess pore pressure of each column (ncol, ntp, ns; slabs bottom up)")
     res.put(f"{G}/pressure_continuum_pa", p_cont, unit="Pa", doc="slab-mean excess pressure, predicted (ntp, ns)")
-    res.put(f"{G}/pressure_continuum_band_pa", np.asarray(pred["pressure_band_pa"], float), unit="Pa")
+    res.put(f"{G}/pressure_continuum_band_pa", np.asarray(pred["pressure_band_pa"], float), unit="Pa",
+            doc="95 % prediction interval of one column's slab pressures (2, ntp, ns), as the settlement band")
     res.put(f"{G}/settlement_error_each", cmp["settlement_each"], unit="-")
     res.put(f"{G}/pressure_error_each", cmp["pressure_each"], unit="-")
     res.put(f"{G}/continuum_iterations", pred["iterations"], unit="-", doc="Picard iterations per time step")
@@ -108,6 +112,8 @@ def write_results(ctx, tables, bl: dict, up: dict, sched: dict, pred: dict, cols
               column_heights_m=[float(c["height_m"]) for c in cols],
               column_dt_s=[float(c["dt_s"]) for c in cols], column_steps=[int(c["steps"]) for c in cols],
               column_wall_s=[float(c["column_wall_s"]) for c in cols],
+              band_factor_tables=float(pred["band_factor_tables"]),
+              band_factor_ratios=float(pred["band_factor_ratios"]),
               **({"tc_over_wave_transit": min(ratio)} if ratio else {}),
               **{f"wall_{k}_s": v for k, v in wall.items()})
     sel = f"{cmp['n_selected']} record times with predicted Tv >= {b['tv_min']}"
