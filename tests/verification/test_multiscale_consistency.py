@@ -1,5 +1,6 @@
-"""Cross-scale validation: the grain-scale consolidation of a column and the continuum consolidation of
-the same column, run on the parameters measured on the same packing (E_oed from a drained load step, k from a
+"""Consistency of the coupled grain model with Biot theory (a self-consistency check, not a blind validation:
+the blind prediction of unseen columns is the default ``blind`` run's ``/checks``): the grain-scale consolidation
+of a column and the continuum consolidation of the same column, run on the parameters measured on the same packing (E_oed from a drained load step, k from a
 Darcy solve, M = Kf/phi, alpha = 1, and b, the pore area lost per unit strain in the same step), agree in
 settlement and pore pressure.
 
