@@ -83,7 +83,9 @@ BLIND = Section("blind", [
 
 CONT = Section("continuum", [
     Key("ny", "int", 40, "cells along the column", lo=2, hi=4096),
-    Key("rtol", "float", 1e-8, "nonlinear (Picard) tolerance of each time step", lo=0.0, lo_open=True, hi=0.1),
+    Key("rtol", "float", 1e-5, "nonlinear (Picard) tolerance of each time step (1e-5 against 1e-8 moves the "
+        "settlement by 4e-6 of s_final in half the time: benchmarks/bench_blind_budget.py)", lo=0.0, lo_open=True,
+        hi=0.1),
     Key("n_out", "int", 60, "geometric output times of the continuum (plus the profile times)", lo=10, hi=5000),
     Key("growth", "float", 1.2, "step growth", lo=1.0, hi=2.3),
 ], doc="the stress-dependent continuum column (P2-P1, scikit-fem, Picard per step)")
