@@ -62,6 +62,9 @@ REDUCED: dict[str, dict] = {
     "undrained-loading": {"packing": {"grains": 100}, "undrained": {"across_diameters": 8.0, "hold_transits": 4.0,
                                                                     "profiles": 8, "records": 20}},
     "uniaxial-pressurization": {"packing": {"grains": 100}, "uniaxial": {"n_steps": 200}},
+    "upscaled-seafloor": {"bed": {"rve_grains": 150, "rve_seeds": [0, 1, 2], "stress_levels": 2,
+                                  "min_stress_pa": 2e4, "isotropic_ratio": 0.5},
+                          "continuum": {"ny": 12, "n_out": 12, "growth": 1.2}},
 }
 
 _FOLD = [(re.compile(r"(?<=/)\d+(?=/|$)"), "<k>"), (re.compile(r"layer\d+"), "layer<i>"),
