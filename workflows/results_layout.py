@@ -44,6 +44,8 @@ REDUCED: dict[str, dict] = {
     "drainage": {"drainage": {"size": 10, "pressure_steps": 20}},
     "fracture-tension": {"packing": {"grains": 100}, "tension": {"steps_per_stage": 100}},
     "gas-invasion": {"packing": {"grains": 150}, "gas": {"steps": 1500}},
+    "grain-mandel": {"packing": {"grains": 80}, "grain_mandel": {"consolidation_transits": 30.0, "t_end_tc": 0.3,
+                                                               "records": 20, "profiles": 1, "fem_nx": 6}},
     "inflow-outflow": {"packing": {"grains": 100}, "inflow_outflow": {"injection_steps": 60, "rest_steps": 60}},
     "isochoric-pressurization": {"packing": {"grains": 100}, "isochoric": {"steps_per_stage": 200}},
     "layered-bed": {"continuum": {"nx": 2, "ny_per_layer": 4, "n_out": 8}},
