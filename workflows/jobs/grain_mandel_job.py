@@ -54,7 +54,7 @@ parallel to the continuum's, but the centre strip's undrained pressure right aft
 +40 % (seed 3: 1.38 p0 in the strip at a sample mean of 1.03 p0): the undrained load of a few hundred grains is
 not shared uniformly under the rigid platen (force chains, a looser layer along the walls), and a pressure
 heterogeneity on the strip's scale lives ~t_c / 4, as long as the Mandel-Cryer peak itself.  The dry shear step
-does not predict it (its dilatancy moves the undrained centre pressure by ~1 %).
+does not predict it (its dilatancy moves the undrained centre pressure by +1 to +7 %).
 """
 from __future__ import annotations
 
