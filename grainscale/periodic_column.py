@@ -193,8 +193,9 @@ def consolidation_column(sim, load_pa: float, fluid: dict, t_end: float, profile
     ``Simulation.dt_crit`` (still capped by the coupling's ``stable_dt``); None keeps the preparation's step.  The
     consolidation is quasi-static (the load held, the motion set by the drainage), so the step needs stability,
     not the resolution of the packing's dynamics: on a 1000-grain column to Tv = 0.35, 0.3 and 0.5 of dt_crit
-    move the settlement by 1.9e-4 and 3.7e-4 of s_final and the slab pressures by 2.2e-4 and 5.4e-4 of the load
-    against the preparation's 0.15, in 0.41x and 0.24x the wall time (``benchmarks/bench_column_step.py``)."""
+    move the settlement by 3.1e-4 and 5.8e-4 of its value at Tv = 0.35 and the slab pressures by 2.2e-4 and
+    5.4e-4 of the load against the preparation's 0.15, in 0.59x and 0.31x the wall time
+    (``benchmarks/bench_column_step.py``)."""
     import time as _time
 
     if not (load_pa > 0):

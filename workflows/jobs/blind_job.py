@@ -69,7 +69,7 @@ BLIND = Section("blind", [
     Key("t_end_tc", "float", 1.0, "duration in units of the predicted H^2 / c", lo=0.0, lo_open=True),
     Key("column_dt_fraction", "float", 0.5, "DEM step of the columns' consolidation, as a fraction of the "
         "contact critical step (the preparation runs at 0.15; the consolidation is quasi-static: 0.5 moves the "
-        "settlement by 4e-4 of s_final, grainscale.periodic_column.consolidation_column)", lo=0.0, lo_open=True,
+        "settlement by 6e-4 and the pressure by 5e-4 of the load in 0.31x the time, benchmarks/bench_column_step.py)", lo=0.0, lo_open=True,
         hi=1.0),
     Key("records", "int", 200, "settlement records of each grain column", lo=10, hi=100000),
     Key("profile_tv", "floats", [0.05, 0.1, 0.2, 0.5, 1.0], "times of the pressure profiles (predicted Tv)",
