@@ -208,7 +208,7 @@ class FluidEffect:
             return
         pos = self.sim.grains.pos
         jump = pos - self._pos_prev
-        hi = np.linalg.inv(self.sim.boundary.h)
+        hi = self.sim.boundary.hinv
         k = np.rint(np.column_stack([hi[0, 0] * jump[:, 0] + hi[0, 1] * jump[:, 1],
                                      hi[1, 0] * jump[:, 0] + hi[1, 1] * jump[:, 1]])).astype(np.int64)
         if k.any():

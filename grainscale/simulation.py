@@ -151,7 +151,8 @@ class Simulation:
     def _cellmats(self):
         if self.periodic:
             cell = self.boundary
-            return True, cell.h, np.linalg.inv(cell.h), cell.velocity_gradient
+            hinv = cell.hinv
+            return True, cell.h, hinv, cell.hdot @ hinv
         return False, _EYE, _ZERO, _ZERO   # hinv = 0: the kernels' minimum image is then the identity
 
     def _rebuild(self):

@@ -163,6 +163,17 @@ class Walls:
                    stiffness=None if st < 0 else st, force=np.array(d["force"]))
 
 
+def inverse_2x2(h: np.ndarray) -> np.ndarray:
+    """Inverse of a 2x2 cell matrix in closed form (a LAPACK call costs ~5 us, several per DEM step): a diagonal
+    matrix as ``diag(1/a, 1/d)`` (bit-identical to the LU inverse), otherwise ``[[d, -b], [-c, a]] / det``."""
+    a, b = float(h[0, 0]), float(h[0, 1])
+    c, d = float(h[1, 0]), float(h[1, 1])
+    if b == 0.0 and c == 0.0:
+        return np.array([[1.0 / a, 0.0], [0.0, 1.0 / d]])
+    det = a * d - b * c
+    return np.array([[d / det, -b / det], [-c / det, a / det]])
+
+
 @dataclass
 class PeriodicCell:
     """Periodic deformable cell.  ``h`` (2,2): columns are the two cell vectors (m).  ``hdot``: its rate.
@@ -198,7 +209,7 @@ class PeriodicCell:
 
     @property
     def hinv(self) -> np.ndarray:
-        return np.linalg.inv(self.h)
+        return inverse_2x2(self.h)
 
     @property
     def velocity_gradient(self) -> np.ndarray:
