@@ -189,8 +189,15 @@ def stage_upscaling(ctx) -> dict:
     bnd = [dict(kind="boundary", column=col, seed=int(sd), base_pa=st["base"], peak_pa=st["peak"],
                 load_pa=st["load"], thickness_diameters=float(b["boundary_layer_diameters"]))
            for sd in b["boundary_seeds"]]
-    out = _ensemble(ctx, rve + bnd)
-    return {"rve": _as_dict(out[:len(rve)]), "boundary": _as_dict(out[len(rve):])}
+    # interleaved (RVE, platen test, RVE, ...): with a cold numba cache the first two workers then compile the
+    # RVE and the column kernels side by side instead of the same RVE kernels twice; results are in task order
+    order = [(k, i) for i in range(max(len(rve), len(bnd)))
+             for k, n in (("rve", len(rve)), ("boundary", len(bnd))) if i < n]
+    out = _ensemble(ctx, [(rve if k == "rve" else bnd)[i] for k, i in order])
+    got = {"rve": [None] * len(rve), "boundary": [None] * len(bnd)}
+    for (k, i), res in zip(order, out):
+        got[k][i] = res
+    return {k: _as_dict(v) for k, v in got.items()}
 
 
 def _as_dict(items: list) -> dict:
