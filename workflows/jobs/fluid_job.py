@@ -48,6 +48,7 @@ import math
 
 import numpy as np
 
+from workflows.jobs.consolidation_periodic import PERIODIC_KEYS, run_periodic_job, with_periodic
 from workflows.jobs.consolidation_reference import (diffusion_1d, load_history, profile_against_terzaghi,
                                                     terzaghi_degree, terzaghi_history, terzaghi_pressure)
 from workflows.jobs.fluid_setup import (FLUID, PACKING, PRESSURE_INTERVAL_LIMIT, add_fluid, dense_packing,
@@ -102,7 +103,7 @@ CONS = Section("consolidation", [
         "load", lo=0.0),
     Key("load_control", "str", "servo", "how the top wall applies the load: a PI servo (load_top) or a dead load "
         "(a wall body pushed by the load, fluid_free.dead_load_top)", choices=("servo", "dead")),
-])
+] + PERIODIC_KEYS)
 
 
 # ---------------------------------------------------------------------------------------------- the four runs
@@ -416,6 +417,8 @@ def _run_uni(ctx):
 def _run_cons(ctx):
     s = ctx.scene
     c = s.get("consolidation", CONS.defaults())
+    if c.get("column", "walled") == "periodic":
+        return run_periodic_job(ctx, c)
     out = run_consolidation(s["packing"], s["fluid"], c["load_pa"], c["t_end_tc"], c["max_steps"], seed=ctx.seed,
                             preload_ratio=c["preload_ratio"], load_control=c.get("load_control", "servo"))
     dp = abs(out["p_deep0"] - out["p_ana0"]) / out["load"]
@@ -489,9 +492,8 @@ JOBS = {
     "uniaxial-pressurization": ([PACKING, FLUID, UNI], ("packing", "fluid"), _run_uni,
                                 _report("uniaxial", [("x", ["profile", "analytic"],
                                                       "p(x,t)/p1, network (solid) vs 1D diffusion (dashed), Fig. 6")])),
-    "consolidation": ([PACKING, FLUID, CONS], ("packing", "fluid"), _run_cons,
-                      _report("consolidation", [("Tv", ["settle", "analytic"], "settlement vs Terzaghi (Fig. 7)"),
-                                                ("Tv", ["p_deep", "p_analytic"],
-                                                 "deep pore pressure vs Terzaghi (band average)"),
-                                                ("settle", ["sigma_total"], "total stress vs settlement")])),
+    "consolidation": ([PACKING, FLUID, CONS], ("packing", "fluid"), _run_cons, with_periodic(
+        _report("consolidation", [("Tv", ["settle", "analytic"], "settlement vs Terzaghi (Fig. 7)"),
+                                  ("Tv", ["p_deep", "p_analytic"], "deep pore pressure vs Terzaghi (band average)"),
+                                  ("settle", ["sigma_total"], "total stress vs settlement")]))),
 }
