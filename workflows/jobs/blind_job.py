@@ -16,7 +16,8 @@ The chain (every measurement lives in ``upscaling``; this module composes the st
    spreads of the tables and of the platen ratios carried through (``upscaling.handover``).
 4. ``columns``: grain-scale consolidation columns (``grainscale.periodic_column``) of seeds ``column_seeds``:
    laterally periodic, a dead load on the top platen, drained top, sealed base; settlement and slab pressures.
-   Their times come from the prediction (Tc of the tables), never from the columns.
+   Their times come from the prediction (Tc of the tables), never from the columns.  Stages 1, 2 and 4 share one
+   pool (``stage_grains``): the columns start as soon as the RVE cells are done, beside the last platen tests.
 5. the comparison: the mean of the columns and every column against the prediction.
 
 Checks (``/checks``): ``blind_settlement_mean`` = max over the grain record times with Tv >= ``tv_min`` of
@@ -167,17 +168,17 @@ def rve_levels(s: dict) -> tuple[np.ndarray, float]:
     return levels, float(s["blind"]["increment_ratio"]) * step
 
 
-def stage_upscaling(ctx) -> dict:
-    """RVE tables and platen-layer tests, in one ensemble (they are independent)."""
+def upscaling_tasks(s: dict) -> tuple[list, list]:
+    """The ensemble tasks of the RVE tables and of the platen-layer tests (independent of each other)."""
+    from dataclasses import asdict
+
     from upscaling.stress_path import SedimentPreparation
 
-    s = ctx.scene
     b, st = s["blind"], stresses(s)
     prep = SedimentPreparation.from_packing_section(s["packing"], damping=SEDIMENT_DAMPING,
                                                     placement_fraction=0.45)
     levels, inc = rve_levels(s)
     fl = fluid_spec(s)
-    from dataclasses import asdict
     rve = [dict(kind="rve", prep=asdict(prep), n_grains=int(b["rve_grains"]), seed=int(sd),
                 stress_levels_pa=levels.tolist(), increment_pa=inc, preconsolidation_pa=st["peak"],
                 isotropic_pa=float(b["rve_isotropic_ratio"]) * st["base"],
@@ -189,14 +190,28 @@ def stage_upscaling(ctx) -> dict:
     bnd = [dict(kind="boundary", column=col, seed=int(sd), base_pa=st["base"], peak_pa=st["peak"],
                 load_pa=st["load"], thickness_diameters=float(b["boundary_layer_diameters"]))
            for sd in b["boundary_seeds"]]
-    # interleaved (RVE, platen test, RVE, ...): with a cold numba cache the first two workers then compile the
-    # RVE and the column kernels side by side instead of the same RVE kernels twice; results are in task order
-    order = [(k, i) for i in range(max(len(rve), len(bnd)))
-             for k, n in (("rve", len(rve)), ("boundary", len(bnd))) if i < n]
-    out = _ensemble(ctx, [(rve if k == "rve" else bnd)[i] for k, i in order])
-    got = {"rve": [None] * len(rve), "boundary": [None] * len(bnd)}
-    for (k, i), res in zip(order, out):
-        got[k][i] = res
+    return rve, bnd
+
+
+def task_order(n_rve: int, n_bnd: int) -> list:
+    """[(kind, index)] of the first phase: an RVE cell, a platen test, then the other RVE cells, then the other
+    platen tests.  With a cold numba cache the first two workers compile the RVE and the column kernels side by
+    side (not the same RVE kernels twice), and the RVE cells, which the columns wait for, are done first."""
+    first = [("rve", 0)][:n_rve] + [("boundary", 0)][:n_bnd]
+    return first + [("rve", i) for i in range(1, n_rve)] + [("boundary", i) for i in range(1, n_bnd)]
+
+
+def stage_upscaling(ctx) -> dict:
+    """RVE tables and platen-layer tests, in one ensemble."""
+    rve, bnd = upscaling_tasks(ctx.scene)
+    order = task_order(len(rve), len(bnd))
+    return _by_kind(order, _ensemble(ctx, [(rve if k == "rve" else bnd)[i] for k, i in order]))
+
+
+def _by_kind(order, results) -> dict:
+    got: dict = {"rve": [], "boundary": []}
+    for (k, i), res in sorted(zip(order, results), key=lambda kr: kr[0][1]):
+        got[k].append(res)
     return {k: _as_dict(v) for k, v in got.items()}
 
 
@@ -228,15 +243,69 @@ def predicted_height(s: dict, table) -> float:
     return solid / (1.0 - phi) / (2.0 * R * float(b["across_diameters"]))
 
 
-def stage_columns(ctx, sched: dict) -> list:
-    s = ctx.scene
+def column_tasks(s: dict, sched: dict) -> list:
     b, st = s["blind"], stresses(s)
-    tasks = [dict(kind="column", column=column_spec(s), seed=int(sd), base_pa=st["base"], peak_pa=st["peak"],
+    return [dict(kind="column", column=column_spec(s), seed=int(sd), base_pa=st["base"], peak_pa=st["peak"],
                   load_pa=st["load"], fluid=fluid_spec(s), t_end=float(sched["t_end_s"]),
                   profile_times=[float(t) for t in sched["profile_time_s"]], slabs=int(b["slabs"]),
                   records=int(b["records"]), dt_fraction=float(b["column_dt_fraction"]))
              for sd in b["column_seeds"]]
-    return _as_dict(_ensemble(ctx, tasks))
+
+
+def stage_columns(ctx, sched: dict) -> dict:
+    return _as_dict(_ensemble(ctx, column_tasks(ctx.scene, sched)))
+
+
+def column_schedule(s: dict, rve_results: list) -> dict:
+    """The columns' times from the RVE tables alone (Tc of a column of the predicted height)."""
+    from upscaling.handover import schedule
+    from upscaling.tables import summarize_stress_path, to_stress_table
+
+    b, st = s["blind"], stresses(s)
+    table = to_stress_table(summarize_stress_path(rve_results), source="blind RVE tables")
+    H_pred = predicted_height(s, table)
+    sched = schedule(table, H_pred, st["base"], st["peak"], s["fluid"]["viscosity_pa_s"],
+                     b["t_end_tc"], b["profile_tv"], s["continuum"]["n_out"])
+    sched["height_m"] = H_pred
+    return sched
+
+
+def stage_grains(ctx, state: dict) -> tuple[dict, dict]:
+    """The grain work of the chain on one pool (``workflows.ensemble.run_two_phase``): the RVE cells and the
+    platen tests, and the validation columns, submitted as soon as the RVE cells (whose tables set the columns'
+    times) are done, beside the last platen tests.  The first phase is checkpointed when it is done; a run
+    resumed after it runs only the columns.  Returns (schedule, columns)."""
+    import time as _time
+
+    from workflows.ensemble import run_two_phase
+
+    s = ctx.scene
+    if "upscaling" in state:
+        up = {k: _as_list(v) for k, v in state["upscaling"].items()}
+        sched = column_schedule(s, up["rve"])
+        return sched, ctx.stage(state, "columns", lambda: stage_columns(ctx, sched))
+    rve, bnd = upscaling_tasks(s)
+    order = task_order(len(rve), len(bnd))
+    ready = [j for j, (k, _) in enumerate(order) if k == "rve"]
+    box: dict = {}
+    t0 = _time.perf_counter()
+
+    def then(rve_results):
+        box["sched"] = column_schedule(s, rve_results)
+        box["t_columns"] = _time.perf_counter()
+        return column_tasks(s, box["sched"])
+
+    def on_first(results):
+        state["upscaling"] = _by_kind(order, results)
+        state.setdefault("wall", {})["upscaling"] = _time.perf_counter() - t0
+        ctx.checkpoint_save(state)
+
+    first, cols = run_two_phase(_task, [(rve if k == "rve" else bnd)[i] for k, i in order], ready, then,
+                                scheduler=ctx.scheduler, progress=ctx.progress, on_first=on_first)
+    state["columns"] = _as_dict(cols)
+    state.setdefault("wall", {})["columns"] = _time.perf_counter() - box["t_columns"]
+    ctx.checkpoint_save(state)
+    return box["sched"], state["columns"]
 
 
 def stage_prediction(ctx, table, bl: dict, cols: list, sched: dict) -> dict:
@@ -277,17 +346,10 @@ def run(ctx) -> None:
     s = ctx.scene
     _check_seed_sets(s["blind"])
     state = ctx.checkpoint_load() or {}
-    up = ctx.stage(state, "upscaling", lambda: stage_upscaling(ctx))
-    up = {k: _as_list(v) for k, v in up.items()}
+    sched, cols = stage_grains(ctx, state)
+    cols = _as_list(cols)
+    up = {k: _as_list(v) for k, v in state["upscaling"].items()}
     tables, table, bl = materials(s, up)
-    from upscaling.handover import schedule
-
-    b, st = s["blind"], stresses(s)
-    H_pred = predicted_height(s, table)
-    sched = schedule(table, H_pred, st["base"], st["peak"], s["fluid"]["viscosity_pa_s"],
-                     b["t_end_tc"], b["profile_tv"], s["continuum"]["n_out"])
-    sched["height_m"] = H_pred
-    cols = _as_list(ctx.stage(state, "columns", lambda: stage_columns(ctx, sched)))
     pred = stage_prediction(ctx, table, bl, cols, sched)          # deterministic and cheap: recomputed on resume
     from workflows.jobs.blind_results import write_results
     write_results(ctx, tables, bl, up, sched, pred, cols, {k: float(v) for k, v in state.get("wall", {}).items()})
