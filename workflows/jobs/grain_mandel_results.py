@@ -20,8 +20,8 @@ for ~4 transits, up to 1.3 p0 on the 150-grain sample).
 
 Checks (tolerances derived here):
 
-* ``mandel_peak`` = |p_peak,grain - p_peak,continuum| / p0 <= ``[grain_mandel] peak_tolerance`` (the issue's 2 %:
-  the overshoot of the shipped sample is ~8 % of p0, so 2 % is a quarter of the effect).
+* ``mandel_peak`` = |p_peak,grain - p_peak,continuum| / p0 <= ``[grain_mandel] peak_tolerance`` (2 %:
+  the continuum overshoot of the shipped sample's parameters is 6.4 % of p0, so 2 % is a third of the effect).
 * ``mandel_peak_time`` = |t_peak,grain - t_peak,continuum| <= dt_rec + dt_par + dt_noise, the terms: the record
   spacing dt_rec (the curves are known at the records only); the drained parameters' secant nonlinearity dt_par =
   |t_peak(q / 2 step) - t_peak(q step)| of the analytic centre peak for the two dry steps' parameter sets (the
@@ -29,7 +29,7 @@ Checks (tolerances derived here):
   noise dt_noise = sqrt(2 sigma_p / kappa), sigma_p the rms residual of the grain records about their parabola
   and kappa the continuum parabola's curvature (a noise sigma_p moves the vertex of a parabola of curvature kappa
   by about that much).
-* ``mandel_cryer_rise`` = p_peak,grain / p0 >= 1.02 (the issue's target: a rise above the undrained value, which a
+* ``mandel_cryer_rise`` = p_peak,grain / p0 >= 1.02 (a rise above the undrained value, which a
   one-way coupled model, grains held, does not show).
 """
 from __future__ import annotations
