@@ -109,6 +109,9 @@ def _task(kind: str, **kw):
         return boundary_layer_sample(**kw)
     if kind == "column":
         return column_task(**kw)
+    if kind in ("warm_dem", "warm_fluid"):
+        from workflows.jobs import blind_warmup
+        return getattr(blind_warmup, kind)(**kw)
     raise ValueError(f"unknown task kind {kind!r}")
 
 
@@ -194,11 +197,8 @@ def upscaling_tasks(s: dict) -> tuple[list, list]:
 
 
 def task_order(n_rve: int, n_bnd: int) -> list:
-    """[(kind, index)] of the first phase: an RVE cell, a platen test, then the other RVE cells, then the other
-    platen tests.  With a cold numba cache the first two workers compile the RVE and the column kernels side by
-    side (not the same RVE kernels twice), and the RVE cells, which the columns wait for, are done first."""
-    first = [("rve", 0)][:n_rve] + [("boundary", 0)][:n_bnd]
-    return first + [("rve", i) for i in range(1, n_rve)] + [("boundary", i) for i in range(1, n_bnd)]
+    """[(kind, index)] of the first phase: the RVE cells, which the columns wait for, then the platen tests."""
+    return [("rve", i) for i in range(n_rve)] + [("boundary", i) for i in range(n_bnd)]
 
 
 def stage_upscaling(ctx) -> dict:
@@ -211,7 +211,8 @@ def stage_upscaling(ctx) -> dict:
 def _by_kind(order, results) -> dict:
     got: dict = {"rve": [], "boundary": []}
     for (k, i), res in sorted(zip(order, results), key=lambda kr: kr[0][1]):
-        got[k].append(res)
+        if k in got:
+            got[k].append(res)
     return {k: _as_dict(v) for k, v in got.items()}
 
 
@@ -285,8 +286,12 @@ def stage_grains(ctx, state: dict) -> tuple[dict, dict]:
         sched = column_schedule(s, up["rve"])
         return sched, ctx.stage(state, "columns", lambda: stage_columns(ctx, sched))
     rve, bnd = upscaling_tasks(s)
-    order = task_order(len(rve), len(bnd))
+    # the two JIT families first, one per worker (workflows.jobs.blind_warmup: ~16 s each with a cold cache)
+    warm = [dict(kind="warm_fluid", column=column_spec(s), fluid=fluid_spec(s)),
+            dict(kind="warm_dem", prep=rve[0]["prep"], column=column_spec(s))] if rve else []
+    order = [("warm", 0), ("warm", 1)][:len(warm)] + task_order(len(rve), len(bnd))
     ready = [j for j, (k, _) in enumerate(order) if k == "rve"]
+    pick = {"rve": rve, "boundary": bnd, "warm": warm}
     box: dict = {}
     t0 = _time.perf_counter()
 
@@ -300,7 +305,7 @@ def stage_grains(ctx, state: dict) -> tuple[dict, dict]:
         state.setdefault("wall", {})["upscaling"] = _time.perf_counter() - t0
         ctx.checkpoint_save(state)
 
-    first, cols = run_two_phase(_task, [(rve if k == "rve" else bnd)[i] for k, i in order], ready, then,
+    first, cols = run_two_phase(_task, [pick[k][i] for k, i in order], ready, then,
                                 scheduler=ctx.scheduler, progress=ctx.progress, on_first=on_first)
     state["columns"] = _as_dict(cols)
     state.setdefault("wall", {})["columns"] = _time.perf_counter() - box["t_columns"]
