@@ -38,7 +38,7 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 __all__ = ["scaled_table", "column_layers", "consolidation_coefficient", "schedule", "column_prediction",
-           "prediction_factor"]
+           "prediction_factor", "prediction_run", "quadrature_band"]
 
 
 def scaled_table(table, ratio: float):
@@ -109,7 +109,7 @@ def column_prediction(table, boundary: dict, height_m: float, load_pa: float, ba
     n_t = prediction_factor(rve_seeds)
     if rve_grains > 0 and column_grains > 0:
         n_t *= math.sqrt(float(rve_grains) / (float(column_grains) * (H - 2.0 * t_lay) / H))
-    n_b = prediction_factor(int(np.size(boundary.get("seeds", [])) or 1))
+    n_b = prediction_factor(int(boundary.get("n_seeds", 1)))
     cases = [(table, rb, rt), (table.shifted(-n_t), rb, rt), (table.shifted(n_t), rb, rt),
              (table, _ratio_shift(rb, std("r_bottom"), -n_b), _ratio_shift(rt, std("r_top"), -n_b)),
              (table, _ratio_shift(rb, std("r_bottom"), n_b), _ratio_shift(rt, std("r_top"), n_b))]
@@ -118,21 +118,9 @@ def column_prediction(table, boundary: dict, height_m: float, load_pa: float, ba
     tasks = [dict(layers=column_layers(tab, H, t_lay, b, t), height_m=H, load_pa=load_pa, times=times,
                   edges=edges, profile_times=prof, options=kw) for tab, b, t in cases]
     mid, *shifted = (runner or _serial)(prediction_run, tasks)
-    runs = {"table": shifted[0:2], "ratios": shifted[2:4]}
-
-    def quadrature(key):
-        """(2, ...) lower and upper band of ``key``: the sources added in quadrature."""
-        m = mid[key]
-        lo2 = np.zeros_like(m)
-        hi2 = np.zeros_like(m)
-        for a, b in runs.values():
-            d = np.stack([a[key] - m, b[key] - m])
-            lo2 += np.minimum(d.min(axis=0), 0.0) ** 2
-            hi2 += np.maximum(d.max(axis=0), 0.0) ** 2
-        return np.stack([m - np.sqrt(lo2), m + np.sqrt(hi2)])
-
-    band = quadrature("settlement_m")
-    p_band = quadrature("pressure_pa")
+    pairs = [shifted[0:2], shifted[2:4]]                  # (lower, upper) of the tables and of the ratios
+    band = quadrature_band(mid["settlement_m"], [(a["settlement_m"], b["settlement_m"]) for a, b in pairs])
+    p_band = quadrature_band(mid["pressure_pa"], [(a["pressure_pa"], b["pressure_pa"]) for a, b in pairs])
     s_final = _final_settlement(table, boundary, H, load_pa, base_pa, peak_pa)
     s_int = _final_settlement(table, dict(boundary, r_bottom=1.0, r_top=1.0), H, load_pa, base_pa, peak_pa)
     return dict(time_s=mid["time_s"], settlement_m=mid["settlement_m"], band_m=band, profile_time_s=prof,
@@ -141,6 +129,18 @@ def column_prediction(table, boundary: dict, height_m: float, load_pa: float, ba
                 boundary_share=(s_final - s_int) / s_final,
                 iterations=mid["iterations"], band_factor_tables=float(n_t),
                 band_factor_ratios=float(n_b))
+
+
+def quadrature_band(mid, pairs) -> np.ndarray:
+    """(2, ...) lower and upper band about ``mid``: the deviations of each independent source's (lower, upper)
+    pair of runs from ``mid`` added in quadrature, below and above ``mid`` separately."""
+    mid = np.asarray(mid, float)
+    lo2, hi2 = np.zeros_like(mid), np.zeros_like(mid)
+    for a, b in pairs:
+        d = np.stack([np.asarray(a, float) - mid, np.asarray(b, float) - mid])
+        lo2 += np.minimum(d.min(axis=0), 0.0) ** 2
+        hi2 += np.maximum(d.max(axis=0), 0.0) ** 2
+    return np.stack([mid - np.sqrt(lo2), mid + np.sqrt(hi2)])
 
 
 def _serial(fn, tasks):

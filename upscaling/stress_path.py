@@ -76,7 +76,7 @@ from .rve_setup import (RVESettings, _newton_stress, _ramp, cell_stress, clone, 
 log = logging.getLogger(__name__)
 
 __all__ = ["SedimentPreparation", "StressPathSettings", "prepare_sediment", "uniaxial_to",
-           "oedometric_increment", "undrained_increment", "state_properties", "stress_path_sample", "make_stress_path_tasks",
+           "oedometric_increment", "undrained_increment", "state_properties", "stress_path_sample", "stress_path_record", "make_stress_path_tasks",
            "run_stress_path_ensemble", "BRANCHES", "QUANTITIES"]
 
 BRANCHES = ("reloading", "unloading", "virgin")
@@ -432,6 +432,17 @@ def make_stress_path_tasks(seeds: Sequence[int], **common) -> list[dict]:
     if isinstance(common.get("prep"), SedimentPreparation):
         common["prep"] = asdict(common["prep"])
     return [dict(common, seed=int(s)) for s in seeds]
+
+
+def stress_path_record(**kw) -> dict:
+    """:func:`stress_path_sample` (same arguments) with the ragged per-level histories reduced to their row
+    counts ``history_rows``: the plain arrays an ensemble returns and a checkpoint or results file stores (the
+    histories are the protocol's record, not the tables')."""
+    out = stress_path_sample(**kw)
+    hist = out.pop("history")
+    out.pop("history_columns", None)
+    out["history_rows"] = [int(len(h)) for h in hist]
+    return out
 
 
 def _serial(fn, tasks):

@@ -11,9 +11,10 @@ first phase still runs (no worker idles at the end of the first phase).
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed, wait
 from typing import Any, Callable, Iterable, Sequence
 
 log = logging.getLogger(__name__)
@@ -41,20 +42,15 @@ def run_ensemble(fn: Callable[..., Any], tasks: Sequence[dict], *, scheduler=Non
     tasks = list(tasks)
     wrap = progress or (lambda it, **_: it)
     if scheduler is not None:
-        from dask.distributed import Client, as_completed
+        from dask.distributed import as_completed as dask_completed
 
-        own = isinstance(scheduler, str)
-        client = Client(scheduler) if own else scheduler
-        try:
+        with _dask_client(scheduler) as client:
             futures = [client.submit(fn, **t, pure=False) for t in tasks]
             index = {f.key: i for i, f in enumerate(futures)}
             results: list = [None] * len(tasks)
-            for fut in wrap(as_completed(futures), total=len(tasks), desc="ensemble (dask)"):
+            for fut in wrap(dask_completed(futures), total=len(tasks), desc="ensemble (dask)"):
                 results[index[fut.key]] = fut.result()
             return results
-        finally:
-            if own:
-                client.close()
     workers = default_workers() if workers is None else workers
     if workers <= 1 or len(tasks) <= 1:
         return [fn(**t) for t in wrap(tasks, total=len(tasks), desc="ensemble")]
@@ -84,42 +80,46 @@ def run_two_phase(fn: Callable[..., Any], first: Sequence[dict], ready: Sequence
         return r1, [fn(**t) for t in wrap(second, total=len(second), desc="ensemble")]
     if scheduler is not None:
         return _two_phase_dask(fn, first, ready, then, scheduler, wrap, on_first)
-    from concurrent.futures import wait
-
     with ProcessPoolExecutor(max_workers=workers) as pool:
         f1 = [pool.submit(_call, (fn, t)) for t in first]
         wait([f1[i] for i in ready])
         second = list(then([f1[i].result() for i in ready]))
         f2 = [pool.submit(_call, (fn, t)) for t in second]
-        done = {}
-        for fut in wrap(_as_completed(f1 + f2), total=len(f1) + len(f2), desc="ensemble"):
-            done[id(fut)] = fut.result()
-            if on_first is not None and len(done) >= len(f1) and all(id(f) in done for f in f1):
-                on_first([done[id(f)] for f in f1])
+        pending = set(f1)
+        for fut in wrap(as_completed(f1 + f2), total=len(f1) + len(f2), desc="ensemble"):
+            fut.result()                                  # raises a task's error as it completes
+            pending.discard(fut)
+            if on_first is not None and not pending:
+                on_first([f.result() for f in f1])
                 on_first = None
-        return [done[id(f)] for f in f1], [done[id(f)] for f in f2]
+        return [f.result() for f in f1], [f.result() for f in f2]
 
 
-def _as_completed(futures):
-    from concurrent.futures import as_completed
-    return as_completed(futures)
+@contextlib.contextmanager
+def _dask_client(scheduler):
+    """A ``dask.distributed.Client``: the one given, or one connected to the address given (closed after)."""
+    from dask.distributed import Client
+
+    if not isinstance(scheduler, str):
+        yield scheduler
+        return
+    client = Client(scheduler)
+    try:
+        yield client
+    finally:
+        client.close()
 
 
 def _two_phase_dask(fn, first, ready, then, scheduler, wrap, on_first):
-    from dask.distributed import Client, as_completed
+    from dask.distributed import as_completed as dask_completed
 
-    own = isinstance(scheduler, str)
-    client = Client(scheduler) if own else scheduler
-    try:
+    with _dask_client(scheduler) as client:
         f1 = [client.submit(fn, **t, pure=False) for t in first]
         second = list(then(client.gather([f1[i] for i in ready])))
         f2 = [client.submit(fn, **t, pure=False) for t in second]
-        for _ in wrap(as_completed(f1 + f2), total=len(f1) + len(f2), desc="ensemble (dask)"):
+        for _ in wrap(dask_completed(f1 + f2), total=len(f1) + len(f2), desc="ensemble (dask)"):
             pass
         r1 = client.gather(f1)
         if on_first is not None:
             on_first(r1)
         return r1, client.gather(f2)
-    finally:
-        if own:
-            client.close()

@@ -33,7 +33,7 @@ import time
 
 import numpy as np
 
-from workflows.jobs.fluid_setup import FLUID, PACKING, SEDIMENT_DAMPING
+from workflows.jobs.fluid_setup import FLUID, PACKING, SEDIMENT_DAMPING, column_fluid_spec
 from workflows.schema import Key, Section
 
 log = logging.getLogger(__name__)
@@ -70,8 +70,8 @@ BLIND = Section("blind", [
     Key("t_end_tc", "float", 1.0, "duration in units of the predicted H^2 / c", lo=0.0, lo_open=True),
     Key("column_dt_fraction", "float", 0.5, "DEM step of the columns' consolidation, as a fraction of the "
         "contact critical step (the preparation runs at 0.15; the consolidation is quasi-static: 0.5 moves the "
-        "settlement by 6e-4 and the pressure by 5e-4 of the load in 0.31x the time, benchmarks/bench_column_step.py)", lo=0.0, lo_open=True,
-        hi=1.0),
+        "settlement by 6e-4 and the pressure by 5e-4 of the load in 0.31x the time, "
+        "benchmarks/bench_column_step.py)", lo=0.0, lo_open=True, hi=1.0),
     Key("records", "int", 200, "settlement records of each grain column", lo=10, hi=100000),
     Key("profile_tv", "floats", [0.05, 0.1, 0.2, 0.5, 1.0], "times of the pressure profiles (predicted Tv)",
         lo=0.0, lo_open=True),
@@ -97,13 +97,8 @@ REQUIRED = ("packing", "fluid", "blind")
 def _task(kind: str, **kw):
     """One ensemble task of any stage (top-level: picklable for the process pool and Dask)."""
     if kind == "rve":
-        from upscaling.stress_path import stress_path_sample
-        out = stress_path_sample(**kw)
-        # the per-level history rows (ragged) are the protocol's record, not the tables': kept as its summary
-        hist = out.pop("history")
-        out.pop("history_columns", None)
-        out["history_rows"] = [int(len(h)) for h in hist]
-        return out
+        from upscaling.stress_path import stress_path_record
+        return stress_path_record(**kw)
     if kind == "boundary":
         from upscaling.boundary_layers import boundary_layer_sample
         return boundary_layer_sample(**kw)
@@ -124,9 +119,7 @@ def column_spec(s: dict) -> dict:
 
 
 def fluid_spec(s: dict) -> dict:
-    fl = s["fluid"]
-    return dict(bulk_modulus=fl["bulk_modulus_pa"], viscosity=fl["viscosity_pa_s"],
-                residual_aperture=fl["residual_aperture_m"] or 1e-3 * s["packing"]["radius_m"])
+    return column_fluid_spec(s["fluid"], s["packing"]["radius_m"])
 
 
 def stresses(s: dict) -> dict:
@@ -196,21 +189,10 @@ def upscaling_tasks(s: dict) -> tuple[list, list]:
     return rve, bnd
 
 
-def task_order(n_rve: int, n_bnd: int) -> list:
-    """[(kind, index)] of the first phase: the RVE cells, which the columns wait for, then the platen tests."""
-    return [("rve", i) for i in range(n_rve)] + [("boundary", i) for i in range(n_bnd)]
-
-
-def stage_upscaling(ctx) -> dict:
-    """RVE tables and platen-layer tests, in one ensemble."""
-    rve, bnd = upscaling_tasks(ctx.scene)
-    order = task_order(len(rve), len(bnd))
-    return _by_kind(order, _ensemble(ctx, [(rve if k == "rve" else bnd)[i] for k, i in order]))
-
-
 def _by_kind(order, results) -> dict:
+    """The first phase's results by kind, each in seed order (``order`` lists each kind's indices ascending)."""
     got: dict = {"rve": [], "boundary": []}
-    for (k, i), res in sorted(zip(order, results), key=lambda kr: kr[0][1]):
+    for (k, _), res in zip(order, results):
         if k in got:
             got[k].append(res)
     return {k: _as_dict(v) for k, v in got.items()}
@@ -289,7 +271,9 @@ def stage_grains(ctx, state: dict) -> tuple[dict, dict]:
     # the two JIT families first, one per worker (workflows.jobs.blind_warmup: ~16 s each with a cold cache)
     warm = [dict(kind="warm_fluid", column=column_spec(s), fluid=fluid_spec(s)),
             dict(kind="warm_dem", prep=rve[0]["prep"], column=column_spec(s))] if rve else []
-    order = [("warm", 0), ("warm", 1)][:len(warm)] + task_order(len(rve), len(bnd))
+    # the RVE cells, which the columns wait for, before the platen tests
+    order = ([("warm", i) for i in range(len(warm))] + [("rve", i) for i in range(len(rve))]
+             + [("boundary", i) for i in range(len(bnd))])
     ready = [j for j, (k, _) in enumerate(order) if k == "rve"]
     pick = {"rve": rve, "boundary": bnd, "warm": warm}
     box: dict = {}

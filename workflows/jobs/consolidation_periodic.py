@@ -31,12 +31,11 @@ moduli over the column's mean are stored (``E_slab_pa``, ``platen_softness_top``
 from __future__ import annotations
 
 import logging
-import math
 
 import numpy as np
 
 from workflows.jobs.consolidation_reference import terzaghi_degree, terzaghi_pressure
-from workflows.jobs.fluid_setup import SEDIMENT_DAMPING
+from workflows.jobs.fluid_setup import SEDIMENT_DAMPING, column_fluid_spec
 
 log = logging.getLogger(__name__)
 
@@ -51,11 +50,6 @@ def _column_spec(packing: dict, across: float) -> dict:
                 normal_stiffness_n_per_m=packing.get("normal_stiffness_n_per_m", 1e7),
                 friction=packing.get("friction", 0.3), density_kg_m3=packing.get("density_kg_m3", 2650.0),
                 compaction_stress_pa=float(packing["compaction_stress_pa"]), damping=SEDIMENT_DAMPING)
-
-
-def _fluid_spec(fluid: dict, radius_m: float) -> dict:
-    return dict(bulk_modulus=fluid["bulk_modulus_pa"], viscosity=fluid["viscosity_pa_s"],
-                residual_aperture=fluid.get("residual_aperture_m", 0.0) or 1e-3 * float(radius_m))
 
 
 def strain_profile(sim, load_pa: float, slabs: int) -> np.ndarray:
@@ -93,7 +87,7 @@ def run_periodic_consolidation(packing: dict, fluid: dict, cfg: dict, seed: int 
     sim = column_packing(**_column_spec(packing, cfg["across_diameters"]), seed=int(seed))
     overconsolidate(sim, base, base + float(cfg["preload_ratio"]) * q)
     ufr0 = float(sim.unbalanced_force_ratio())
-    fl_spec = _fluid_spec(fluid, packing["radius_m"])
+    fl_spec = column_fluid_spec(fluid, packing["radius_m"])
     par = measure_parameters(sim, q, fl_spec)
     slabs = int(cfg["slabs"])
     E_slab = strain_profile(sim, q, slabs)

@@ -26,7 +26,8 @@ from workflows.schema import Key, Section
 log = logging.getLogger(__name__)
 
 __all__ = ["PACKING", "FLUID", "PRESSURE_INTERVAL_LIMIT", "dense_packing", "fix_walls_and_rest", "relax_to_rest",
-           "overconsolidate", "add_fluid", "network_permeability", "drained_oedometric_modulus", "load_top"]
+           "overconsolidate", "add_fluid", "column_fluid_spec", "network_permeability", "drained_oedometric_modulus",
+           "load_top"]
 
 
 PACKING = Section("packing", [
@@ -126,6 +127,13 @@ def overconsolidate(sim, base_pa: float, peak_pa: float, steps: int = 3000):
 
 
 PRESSURE_INTERVAL_LIMIT = 1.0   # omega T above which a held pressure was measured to lose accuracy (stable_dt)
+
+
+def column_fluid_spec(fluid: dict, radius_m: float) -> dict:
+    """The ``[fluid]`` section as the keyword arguments of ``grainscale.periodic_column.attach_fluid``: the
+    residual aperture 1e-3 of the mean radius when the section leaves it 0 (as ``add_fluid``)."""
+    return dict(bulk_modulus=fluid["bulk_modulus_pa"], viscosity=fluid["viscosity_pa_s"],
+                residual_aperture=fluid.get("residual_aperture_m", 0.0) or 1e-3 * float(radius_m))
 
 
 def add_fluid(sim, fluid: dict, **kw):

@@ -173,18 +173,6 @@ def validate(scene: dict) -> None:
 
 
 # ------------------------------------------------------------------------------------------- stages
-def _rve_task(**kw):
-    """One RVE seed of one kind (top-level: picklable); the ragged per-level histories are reduced to their
-    lengths."""
-    from upscaling.stress_path import stress_path_sample
-
-    out = stress_path_sample(**kw)
-    hist = out.pop("history")
-    out.pop("history_columns", None)
-    out["history_rows"] = [int(len(h)) for h in hist]
-    return out
-
-
 def _ensemble(ctx, fn, tasks):
     from workflows.ensemble import run_ensemble
     return run_ensemble(fn, tasks, scheduler=ctx.scheduler, progress=ctx.progress)
@@ -211,8 +199,10 @@ def rve_tasks(s: dict) -> list:
 
 def stage_upscaling(ctx) -> dict:
     """Every kind's RVE seeds, in one ensemble: {kind: {"0": sample, ...}} (the checkpoint stores dicts)."""
+    from upscaling.stress_path import stress_path_record
+
     s = ctx.scene
-    out = _ensemble(ctx, _rve_task, rve_tasks(s))
+    out = _ensemble(ctx, stress_path_record, rve_tasks(s))
     m = len(s["bed"]["rve_seeds"])
     return {kind: {str(i): out[j * m + i] for i in range(m)} for j, kind in enumerate(s["bed"]["kinds"])}
 

@@ -30,6 +30,7 @@ import logging
 
 import numpy as np
 
+from upscaling.handover import quadrature_band
 from workflows.report import pyplot
 
 log = logging.getLogger(__name__)
@@ -113,16 +114,6 @@ def interface_distance(z_nodes, b: dict) -> np.ndarray:
     return np.min([np.abs(k - i) for i in idx], axis=0) if idx else np.full(k.shape, k.size)
 
 
-def _quadrature(mid, pairs):
-    """(2, ...) band: the deviations of each (lower, upper) pair from ``mid`` added in quadrature."""
-    lo2, hi2 = np.zeros_like(mid), np.zeros_like(mid)
-    for a, b in pairs:
-        d = np.stack([a - mid, b - mid])
-        lo2 += np.minimum(d.min(axis=0), 0.0) ** 2
-        hi2 += np.maximum(d.max(axis=0), 0.0) ** 2
-    return np.stack([mid - np.sqrt(lo2), mid + np.sqrt(hi2)])
-
-
 def _put_tables(res, s, summ):
     from upscaling.tables import write_stress_tables
 
@@ -149,8 +140,8 @@ def write_results(ctx, summ: dict, tables: dict, up: dict, sched: dict, bed: dic
     _put_tables(res, s, summ)
     t = mid["time_s"]
     pairs = list(bed["band"].values())
-    band = _quadrature(mid["settlement_m"], [(lo["settlement_m"], hi["settlement_m"]) for lo, hi in pairs])
-    p_band = _quadrature(mid["pressure_pa"], [(lo["pressure_pa"], hi["pressure_pa"]) for lo, hi in pairs])
+    band = quadrature_band(mid["settlement_m"], [(lo["settlement_m"], hi["settlement_m"]) for lo, hi in pairs])
+    p_band = quadrature_band(mid["pressure_pa"], [(lo["pressure_pa"], hi["pressure_pa"]) for lo, hi in pairs])
     z_ref, s_ref = reference_geostatic(lay, s["packing"]["density_kg_m3"], b["fluid_density_kg_m3"],
                                        b["gravity_m_s2"], ocr)
     zc, zn = mid["z_cells_m"], mid["z_nodes_m"]
